@@ -26,9 +26,9 @@ if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ]; then
   echo "$WANT" > "$STAMP"
 fi
 
-# 3. fix 1: the wheels' prefix must be on the ament/CMake search paths
-export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-export CMAKE_PREFIX_PATH="$VENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
+# 3. fix 1: the wheels' prefix on the ament/CMake search paths (scripts/env.sh)
+# shellcheck disable=SC1091
+. "$ROOT/scripts/env.sh"
 
 # 4. fix 2: CMake exports carry the wheel build machine's /opt/python paths
 PYINC="$(python -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
@@ -43,7 +43,7 @@ if [ "${#FILES[@]}" -gt 0 ]; then
   [ -z "$LEFT" ] || fail "a /opt/python path is still left in the CMake exports: $LEFT"
 fi
 
-# 5. tshark is not needed yet; colcon build of the workspace
+# 5. colcon build of the workspace (incremental)
 cd "$ROOT"
 mkdir -p "$ROOT/log"
 step "colcon build"
@@ -51,9 +51,7 @@ colcon build --event-handlers console_cohesion- summary- >"$ROOT/log/build.txt" 
   || { tail -40 "$ROOT/log/build.txt" >&2 || true; fail "colcon build (full log: log/build.txt)"; }
 
 # 6. the built workspace must import
-set +u
 # shellcheck disable=SC1091
-. "$ROOT/install/setup.bash"
-set -u
+. "$ROOT/scripts/env.sh"
 python -c 'import rclpy, rcas_msgs.msg' 2>/dev/null || fail "import rclpy / rcas_msgs.msg after build"
 step "ready"

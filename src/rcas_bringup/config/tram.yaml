@@ -1,0 +1,43 @@
+# Parameters of one tram's RCAS graph (the follower of the field tests).
+# Keys match the nodes in any namespace (/**/name), so one file serves every tram
+# started with its own namespace and station id.
+/**:
+  ros__parameters:
+    station_id: 1001
+
+/**/estimator:
+  ros__parameters:
+    map_file: ''                # empty: the bundled depot track
+    track_id: ''
+    rate_hz: 10.0
+    q: 1.0                      # Table I
+    var_s: 25.0                 # sigma_1
+    var_v: 0.25                 # sigma_2
+    var_a: 0.1                  # sigma_3
+    driving_direction: 1
+    antenna_offset_m: 2.0       # OBU antenna on the roof above the cab
+    max_offtrack_m: 25.0
+    max_position_std_m: 10.0
+    gnss_timeout_s: 2.0
+
+/**/braking:
+  ros__parameters:
+    tram_type_file: ''          # empty: the bundled VarioLF (Table I)
+    adhesion_c: 1.0             # dry nominal; wet: 0.2
+    adhesion_d: 1.0
+    grade: 0.0
+
+/**/v2x_bridge:
+  ros__parameters:
+    vehicle_length_m: 15.1
+    vehicle_width_m: 2.48
+    denm_transmission_interval_s: 0.5
+
+/**/collision:
+  ros__parameters:
+    map_file: ''
+    reaction_time_s: 1.0        # t_r (Table I)
+    safety_margin_m: 0.0        # d_s (Table I)
+    caution_time_s: 2.0
+    max_lateral_m: 1.5
+    cam_timeout_s: 3.0

@@ -1,0 +1,275 @@
+"""Bag replay: play a rosbag2 recording into the RCAS graph, record its outputs.
+
+Deterministic mode (default): the tram's nodes run in this process on one
+SingleThreadedExecutor with use_sim_time. For every message in log-time order
+the replayer publishes /clock (when time advances), then the message's raw CDR,
+then runs callbacks until the graph is idle -- in one process Fast DDS delivers
+synchronously, so "idle" means every consequence of that message has been
+computed. As fast as the CPU allows, or paced at the recorded speed
+(``--rate 1``). Output topics are recorded into an output bag.
+
+    rcas_replay BAG [--out OUT_BAG] [--namespace /tram_1] [--rate R]
+    rcas_replay BAG --external --rate 1   # play only, into nodes running elsewhere
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rosgraph_msgs.msg import Clock
+
+from rcas_common import ros
+from rcas_bringup.bags import BagMessage, message_class, read_bag, write_bag
+from rcas_bringup.tram import create_nodes
+
+# Outputs of one tram's graph, relative to its namespace (absolute names kept).
+OUTPUT_TOPICS = (
+    ('state', 'rcas_msgs/msg/TramState'),
+    ('braking/prediction', 'rcas_msgs/msg/BrakingPrediction'),
+    ('collision/warning', 'rcas_msgs/msg/CollisionWarning'),
+    ('denm/request', 'rcas_msgs/msg/DenmRequest'),
+    ('v2x/cam_received', 'rcas_msgs/msg/Cam'),
+    ('v2x/denm_received', 'rcas_msgs/msg/Denm'),
+    (ros.RADIO_CAM_TOPIC, 'rcas_msgs/msg/Cam'),
+    (ros.RADIO_DENM_TOPIC, 'rcas_msgs/msg/Denm'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+)
+
+# Publishers offer reliable delivery so they match any subscriber's QoS.
+PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# The recorder subscribes best effort, which matches every publisher (in one
+# process delivery is synchronous, so nothing is lost).
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
+class ReplayError(RuntimeError):
+    """A replay that could not be carried out."""
+
+
+@dataclass
+class ReplayStats:
+    messages_in: int = 0
+    messages_out: int = 0
+    bag_duration_s: float = 0.0
+    wall_s: float = 0.0
+    callbacks: int = 0
+    undelivered: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def speed_factor(self) -> float:
+        """Recorded duration over replay wall time (10 = ten times faster than real time)."""
+        return self.bag_duration_s / self.wall_s if self.wall_s > 0 else float('inf')
+
+
+class Player(Node):
+    """Publishes /clock and the bag's topics; optionally records output topics."""
+
+    def __init__(self, context: Any, topics: dict[str, str], record: dict[str, str]) -> None:
+        super().__init__('rcas_replay', context=context)
+        self.clock_pub = self.create_publisher(Clock, '/clock', PLAY_QOS)
+        self.pubs = {t: self.create_publisher(message_class(m), t, PLAY_QOS) for t, m in topics.items()}
+        self.recorded: list[tuple[str, int, BagMessage]] = []
+        self._now_ns = 0
+        for topic, msgtype in record.items():
+            self.create_subscription(message_class(msgtype), topic,
+                                     self._recorder(topic, msgtype), RECORD_QOS, raw=True)
+
+    def _recorder(self, topic: str, msgtype: str):
+        def store(raw: bytes) -> None:
+            self.recorded.append((topic, self._now_ns, BagMessage(topic, self._now_ns, msgtype, raw)))
+        return store
+
+    def publish_clock(self, t_ns: int) -> None:
+        self._now_ns = t_ns
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self.clock_pub.publish(msg)
+
+
+def resolve(namespace: str, topic: str) -> str:
+    return topic if topic.startswith('/') else f'{namespace.rstrip("/")}/{topic}'
+
+
+class GraphReplay:
+    """Replays bags into nodes that share this process's executor."""
+
+    def __init__(self, context: Any, executor: SingleThreadedExecutor, nodes: list[Any],
+                 delivery_timeout_s: float = 1.0) -> None:
+        self.context = context
+        self.executor = executor
+        self.nodes = nodes
+        self.delivery_timeout_s = delivery_timeout_s
+
+    def _subscribers(self, topic: str) -> int:
+        return sum(1 for n in self.executor.get_nodes() for s in n.subscriptions if s.topic_name == topic)
+
+    def settle(self, expect: Counter[str], stats: ReplayStats) -> None:
+        """Run callbacks until the expected deliveries happened and nothing is ready."""
+        deadline = time.monotonic() + self.delivery_timeout_s
+        while True:
+            try:
+                # Always timeout 0: the executor then reuses one wait set for every
+                # callback it found ready, instead of rebuilding it per callback.
+                handler, entity, _node = self.executor.wait_for_ready_callbacks(timeout_sec=0.0)
+            except TimeoutException:
+                waiting = +expect
+                if not waiting:
+                    return
+                if time.monotonic() > deadline:
+                    stats.undelivered.update(waiting)
+                    return
+                time.sleep(0.0005)
+                continue
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+            stats.callbacks += 1
+            if isinstance(entity, Subscription) and expect[entity.topic_name] > 0:
+                expect[entity.topic_name] -= 1
+
+    def play(self, bag: str | Path, record: dict[str, str] | None = None, rate: float = 0.0,
+             start_offset_s: float = 0.0) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+        """Play a bag; return statistics and the recorded output messages.
+
+        Args:
+            bag: rosbag2 directory.
+            record: Absolute output topic -> message type to record.
+            rate: 0 = as fast as possible; 1 = recorded speed; 2 = twice as fast.
+            start_offset_s: Skip this many seconds at the start of the bag.
+        """
+        messages = list(read_bag(bag))
+        if not messages:
+            raise ReplayError(f'bag {bag} has no messages')
+        topics = {m.topic: m.msgtype for m in messages}
+        player = Player(self.context, topics, record or {})
+        self.executor.add_node(player)
+        try:
+            return self._play(player, messages, rate, start_offset_s)
+        finally:
+            self.executor.remove_node(player)
+            player.destroy_node()
+
+    def _play(self, player: Player, messages: list[BagMessage], rate: float,
+              start_offset_s: float) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+        stats = ReplayStats()
+        # Let the graph match the player's publishers before the first message.
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() >= self._subscribers(t) for t, p in player.pubs.items()):
+            self.executor.spin_once(timeout_sec=0.01)
+        first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
+        clock_subs = self._subscribers('/clock')
+        wall0 = time.monotonic()
+        now_ns = -1
+        for m in messages:
+            if m.t_ns < first_ns:
+                continue
+            if rate > 0.0:
+                delay = wall0 + (m.t_ns - first_ns) * 1e-9 / rate - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            if m.t_ns > now_ns:
+                now_ns = m.t_ns
+                player.publish_clock(now_ns)
+                self.settle(Counter({'/clock': clock_subs}), stats)
+            player.pubs[m.topic].publish(m.raw)
+            stats.messages_in += 1
+            self.settle(Counter({m.topic: self._subscribers(m.topic)}), stats)
+        stats.wall_s = time.monotonic() - wall0
+        stats.bag_duration_s = (messages[-1].t_ns - first_ns) * 1e-9
+        stats.messages_out = len(player.recorded)
+        return stats, list(player.recorded)
+
+
+def output_topics(namespace: str) -> dict[str, str]:
+    return {resolve(namespace, t): m for t, m in OUTPUT_TOPICS}
+
+
+def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: str = '/tram_1',
+               params_file: Path | None = None, overrides: dict[str, list[str]] | None = None,
+               rate: float = 0.0, domain_id: int | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+    """Run one tram's graph in-process on a bag; optionally write the outputs to a bag."""
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, domain_id=domain_id)
+    nodes: list[Any] = []
+    try:
+        nodes = create_nodes(context, namespace, params_file, use_sim_time=True, overrides=overrides)
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        stats, recorded = GraphReplay(context, executor, nodes).play(
+            bag, output_topics(namespace), rate=rate)
+        if out_bag is not None:
+            write_bag(out_bag, recorded)
+        return stats, recorded
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def play_external(bag: str | Path, rate: float) -> ReplayStats:
+    """Publish a bag (and /clock) for nodes in other processes, at the given rate."""
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    try:
+        messages = list(read_bag(bag))
+        player = Player(context, {m.topic: m.msgtype for m in messages}, {})
+        time.sleep(1.0)  # discovery of the subscribers in the other processes
+        stats = ReplayStats()
+        wall0, first = time.monotonic(), messages[0].t_ns
+        now_ns = -1
+        for m in messages:
+            delay = wall0 + (m.t_ns - first) * 1e-9 / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            if m.t_ns > now_ns:
+                now_ns = m.t_ns
+                player.publish_clock(now_ns)
+            player.pubs[m.topic].publish(m.raw)
+            stats.messages_in += 1
+        stats.wall_s = time.monotonic() - wall0
+        stats.bag_duration_s = (messages[-1].t_ns - first) * 1e-9
+        player.destroy_node()
+        return stats
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def main(args: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description='Replay a rosbag2 recording into the RCAS graph.')
+    parser.add_argument('bag', type=Path)
+    parser.add_argument('--out', type=Path, default=None, help='output bag of the graph topics')
+    parser.add_argument('--namespace', default='/tram_1')
+    parser.add_argument('--params', type=Path, default=None, help='parameter YAML (default: bundled)')
+    parser.add_argument('--rate', type=float, default=0.0,
+                        help='0: as fast as possible (default); 1: recorded speed')
+    parser.add_argument('--external', action='store_true',
+                        help='only play (with /clock) into nodes running in other processes')
+    ns = parser.parse_args(args)
+    if ns.external:
+        stats = play_external(ns.bag, ns.rate or 1.0)
+    else:
+        stats, _ = replay_bag(ns.bag, ns.out, ns.namespace, ns.params, rate=ns.rate)
+    print(f'{ns.bag}: {stats.messages_in} messages in, {stats.messages_out} out, '
+          f'{stats.bag_duration_s:.1f} s recorded in {stats.wall_s:.2f} s '
+          f'({stats.speed_factor:.1f}x real time)'
+          + (f'; undelivered: {dict(stats.undelivered)}' if stats.undelivered else ''))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""Entry script: start the four RCAS nodes of one tram.
+
+    rcas_tram [--namespace /tram_1] [--params config/tram.yaml] [--processes]
+              [--use-sim-time] [-p node.param:=value ...]
+
+By default all four nodes run in this process on one SingleThreadedExecutor.
+With ``--processes`` each node runs in its own process, started from its
+installed executable (``install/<pkg>/lib/<pkg>/<exe>``, the ``ros2 run``
+layout); Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+# (package, executable, node name, node class import path)
+NODES = (
+    ('rcas_estimator', 'estimator_node', 'estimator', 'rcas_estimator.node:EstimatorNode'),
+    ('rcas_braking', 'braking_node', 'braking', 'rcas_braking.node:BrakingNode'),
+    ('rcas_v2x_bridge', 'v2x_bridge_node', 'v2x_bridge', 'rcas_v2x_bridge.node:V2xBridgeNode'),
+    ('rcas_collision', 'collision_node', 'collision', 'rcas_collision.node:CollisionNode'),
+)
+
+
+def default_params_file() -> Path:
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory('rcas_bringup')) / 'config' / 'tram.yaml'
+        if path.exists():
+            return path
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'tram.yaml'
+
+
+def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,
+             overrides: Sequence[str] = ()) -> list[str]:
+    """The --ros-args of one node: namespace, parameter file, use_sim_time, -p overrides."""
+    args = ['--ros-args', '-r', f'__ns:={namespace}']
+    if params_file is not None:
+        args += ['--params-file', str(params_file)]
+    if use_sim_time:
+        args += ['-p', 'use_sim_time:=true']
+    for item in overrides:
+        args += ['-p', item]
+    return args
+
+
+def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | None = None,
+                 use_sim_time: bool = False, overrides: dict[str, Sequence[str]] | None = None) -> list[Any]:
+    """Create the four nodes of one tram in a context (for one executor).
+
+    Args:
+        context: The rclpy context the nodes belong to.
+        namespace: The tram's namespace.
+        params_file: Parameter YAML (default: the bundled config/tram.yaml).
+        use_sim_time: Drive the nodes' clocks from /clock (bag replay).
+        overrides: Per node name, 'param:=value' strings applied after the file.
+    """
+    import importlib
+
+    params_file = params_file or default_params_file()
+    nodes = []
+    for _pkg, _exe, name, target in NODES:
+        module, cls = target.split(':')
+        node_class = getattr(importlib.import_module(module), cls)
+        args = ros_args(namespace, params_file, use_sim_time, (overrides or {}).get(name, ()))
+        nodes.append(node_class(context=context, cli_args=args))
+    return nodes
+
+
+def executable(pkg: str, exe: str) -> list[str]:
+    """Command of an installed node executable (install/<pkg>/lib/<pkg>/<exe>)."""
+    prefix = os.environ.get('COLCON_PREFIX_PATH', '').split(os.pathsep)[0]
+    candidates = [Path(prefix) / pkg / 'lib' / pkg / exe] if prefix else []
+    for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidates.append(Path(p) / 'lib' / pkg / exe)
+    for c in candidates:
+        if c.exists():
+            return [sys.executable, str(c)]
+    found = shutil.which(exe)
+    if found:
+        return [found]
+    raise FileNotFoundError(f'{pkg}/{exe} is not installed: run the setup (colcon build) first')
+
+
+def stop_children(children: list[subprocess.Popen], grace_s: float = 3.0) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL for children still alive after each grace time."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        alive = [c for c in children if c.poll() is None]
+        if not alive:
+            return
+        for c in alive:
+            c.send_signal(sig)
+        deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline and any(c.poll() is None for c in alive):
+            time.sleep(0.05)
+
+
+def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
+                  overrides: dict[str, list[str]]) -> int:
+    children = []
+    try:
+        for pkg, exe, name, _ in NODES:
+            cmd = executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time,
+                                                  overrides.get(name, ()))
+            children.append(subprocess.Popen(cmd))
+        while all(c.poll() is None for c in children):
+            time.sleep(0.2)
+        failed = [c for c in children if c.poll() not in (None, 0)]
+        return 1 if failed else 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        stop_children(children)
+
+
+def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
+                   overrides: dict[str, list[str]]) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    nodes: list[Any] = []
+    try:
+        nodes = create_nodes(context, namespace, params_file, use_sim_time, overrides)
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return 0
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, list[str]]:
+    """'node.param:=value' -> {'node': ['param:=value']}."""
+    out: dict[str, list[str]] = {}
+    names = {n[2] for n in NODES}
+    for item in items:
+        node, _, rest = item.partition('.')
+        if node not in names or ':=' not in rest:
+            raise SystemExit(f'bad override {item!r}: expected node.param:=value with node in {sorted(names)}')
+        out.setdefault(node, []).append(rest)
+    return out
+
+
+def main(args: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description='Start the RCAS nodes of one tram.')
+    parser.add_argument('--namespace', default='/tram_1', help='tram namespace (default /tram_1)')
+    parser.add_argument('--params', type=Path, default=None, help='parameter YAML (default: bundled)')
+    parser.add_argument('--processes', action='store_true', help='one process per node')
+    parser.add_argument('--use-sim-time', action='store_true', help='clock from /clock (bag replay)')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.PARAM:=VALUE')
+    ns = parser.parse_args(args)
+    params = ns.params or default_params_file()
+    overrides = parse_overrides(ns.param)
+    run = run_processes if ns.processes else run_in_process
+    return run(ns.namespace, params, ns.use_sim_time, overrides)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

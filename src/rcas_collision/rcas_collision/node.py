@@ -1,0 +1,132 @@
+"""Collision node: own state + braking prediction + other trams' CAMs -> CollisionWarning.
+
+Subscribes:  state               rcas_msgs/TramState
+             braking/prediction  rcas_msgs/BrakingPrediction
+             v2x/cam_received    rcas_msgs/Cam
+Publishes:   collision/warning   rcas_msgs/CollisionWarning, one per prediction
+             denm/request        rcas_msgs/DenmRequest while warning, and once when it clears
+             /diagnostics        degraded status when it cannot judge
+"""
+
+from __future__ import annotations
+
+from collections import Counter, OrderedDict
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+
+from rcas_collision.decision import LEVEL_WARNING, Decision, DecisionConfig, Other, Own, decide
+from rcas_common import ros
+from rcas_common.track_map import TrackMap, default_map_path
+from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
+
+
+class CollisionNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__('collision', **kwargs)
+        p = ros.declare_parameters(self, {
+            'map_file': ('', ros.text_param('Track map GeoJSON (empty: the bundled depot track)')),
+            'reaction_time_s': (1.0, ros.float_param('t_r, driver reaction time', 0.1, 5.0)),
+            'safety_margin_m': (0.0, ros.float_param('d_s, safety margin', 0.0, 100.0)),
+            'caution_time_s': (2.0, ros.float_param('CAUTION below this margin in s of travel', 0.1, 30.0)),
+            'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
+            'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost', 0.5, 60.0)),
+            'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
+        })
+        self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
+        self.config = DecisionConfig(p['reaction_time_s'], p['safety_margin_m'], p['caution_time_s'],
+                                     p['max_lateral_m'], p['cam_timeout_s'])
+        self.denm_validity_s = p['denm_validity_s']
+        self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
+        self.others: dict[int, Other] = {}
+        self.counts: Counter[str] = Counter()
+        self.last: Decision | None = None
+        self.warning_active = False
+        self.pub = self.create_publisher(CollisionWarning, 'collision/warning', ros.STATE_QOS)
+        self.denm_pub = self.create_publisher(DenmRequest, 'denm/request', ros.STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
+        self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction,
+                                 ros.STATE_QOS)
+        self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.STATE_QOS)
+        self.create_timer(1.0, self.on_diagnostics)
+
+    def on_state(self, state: TramState) -> None:
+        self.states[(state.header.stamp.sec, state.header.stamp.nanosec)] = state
+        while len(self.states) > 50:
+            self.states.popitem(last=False)
+
+    def on_cam(self, cam: Cam) -> None:
+        self.others[cam.station_id] = Other(
+            cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
+            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m)
+
+    def on_prediction(self, pred: BrakingPrediction) -> None:
+        state = self.states.get((pred.header.stamp.sec, pred.header.stamp.nanosec))
+        if state is None:
+            self.counts['prediction without its state'] += 1
+            self.get_logger().warning('braking prediction for a state never received',
+                                      throttle_duration_sec=1.0)
+            return
+        own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
+                  state.direction or 1, state.valid, state.status)
+        d = decide(own, pred.stopping_distance_m, pred.valid, list(self.others.values()),
+                   self.map, self.config)
+        self.last = d
+        self.counts['decisions'] += 1
+        if not d.judged:
+            self.counts['not judged'] += 1
+            self.get_logger().warning(f'degraded: {d.status}', throttle_duration_sec=1.0)
+        if d.level == LEVEL_WARNING:
+            self.counts['warning ticks'] += 1
+        self.pub.publish(self.to_msg(d, pred))
+        self.request_denm(d, state)
+
+    def to_msg(self, d: Decision, pred: BrakingPrediction) -> CollisionWarning:
+        msg = CollisionWarning()
+        msg.header = pred.header
+        msg.level, msg.collision_type, msg.judged, msg.status = d.level, d.collision_type, d.judged, d.status
+        msg.other_station_id = d.other_station_id
+        msg.gap_m, msg.braking_distance_m = d.gap_m, d.braking_distance_m
+        msg.reaction_distance_m, msg.safety_margin_m = d.reaction_distance_m, d.safety_margin_m
+        msg.speed_mps, msg.reaction_time_s = d.speed_mps, d.reaction_time_s
+        msg.margin_m, msg.time_to_collision_s = d.margin_m, d.time_to_collision_s
+        return msg
+
+    def request_denm(self, d: Decision, state: TramState) -> None:
+        warning = d.level == LEVEL_WARNING
+        if not warning and not self.warning_active:
+            return
+        req = DenmRequest()
+        req.header = state.header
+        req.active = warning
+        req.cause_code = Denm.CAUSE_CODE_COLLISION_RISK
+        req.sub_cause_code = Denm.SUB_CAUSE_CODE_LONGITUDINAL_COLLISION_RISK
+        req.other_station_id = d.other_station_id
+        req.event_latitude_deg, req.event_longitude_deg = state.latitude_deg, state.longitude_deg
+        req.validity_duration_s = self.denm_validity_s
+        self.denm_pub.publish(req)
+        self.warning_active = warning
+
+    def on_diagnostics(self) -> None:
+        d = self.last
+        if d is None:
+            level, text = DiagnosticStatus.WARN, 'no braking prediction received yet'
+        elif not d.judged:
+            level, text = DiagnosticStatus.ERROR, f'degraded: {d.status}'
+        else:
+            level = DiagnosticStatus.WARN if d.level == LEVEL_WARNING else DiagnosticStatus.OK
+            text = d.status or f'level {d.level}, gap {d.gap_m:.1f} m to station {d.other_station_id}'
+        values = dict(sorted(self.counts.items()))
+        values['trams heard'] = len(self.others)
+        self.diag_pub.publish(ros.diagnostics(
+            self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: decision',
+            self.get_namespace(), level, text, values))
+
+
+def main(args: list[str] | None = None) -> None:
+    ros.run_node(CollisionNode, args)
+
+
+if __name__ == '__main__':
+    main()

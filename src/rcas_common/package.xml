@@ -1,0 +1,15 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>rcas_common</name>
+  <version>0.1.0</version>
+  <description>Pieces shared by the RCAS nodes: the track map (pure Python) and small ROS helpers (QoS, diagnostics, stamps).</description>
+  <maintainer email="rcas-dev@example.org">RCAS developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pyproj</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

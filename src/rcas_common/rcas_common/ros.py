@@ -1,0 +1,102 @@
+"""Small ROS helpers shared by the RCAS nodes: QoS per topic kind, stamps, diagnostics.
+
+Imports message and QoS types only; node logic stays in each package.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from std_msgs.msg import Header
+
+# Sensors: best effort, a short queue. A best-effort subscriber matches both
+# best-effort and reliable drivers, and a late fix is worth less than a new one.
+SENSOR_QOS = qos_profile_sensor_data
+# Node-to-node outputs: reliable, so no estimate or warning is lost on the way.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+# The simulated radio: lossy like the air; a deeper queue for bursts of CAMs.
+RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+# The shared (absolute) topics of the simulated ITS-G5 channel: every tram's
+# bridge sends and listens there, the way every OBU shares the air.
+RADIO_CAM_TOPIC = '/its_g5/cam'
+RADIO_DENM_TOPIC = '/its_g5/denm'
+
+
+def to_sec(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_stamp(t: float) -> Time:
+    sec = math.floor(t)
+    nanosec = int(round((t - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return Time(sec=int(sec), nanosec=nanosec)
+
+
+def float_param(description: str, low: float, high: float) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, floating_point_range=[
+        FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)])
+
+
+def int_param(description: str, low: int, high: int) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, integer_range=[
+        IntegerRange(from_value=int(low), to_value=int(high), step=1)])
+
+
+def text_param(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description)
+
+
+def diagnostics(stamp: Time, name: str, hardware_id: str, level: bytes | int, message: str,
+                values: Mapping[str, Any]) -> DiagnosticArray:
+    """A DiagnosticArray with one status; level is DiagnosticStatus.OK/WARN/ERROR."""
+    status = DiagnosticStatus(
+        level=level if isinstance(level, bytes) else bytes([level]), name=name, message=message, hardware_id=hardware_id,
+        values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+    return DiagnosticArray(header=Header(stamp=stamp), status=[status])
+
+
+def declare_parameters(node: Any, table: Mapping[str, tuple[Any, ParameterDescriptor]]) -> dict[str, Any]:
+    """Declare every (default, descriptor) of the table on the node; return the values.
+
+    Out-of-range values (from YAML or overrides) are refused by rclpy at
+    declare time with a message naming the parameter and its range.
+    """
+    return {name: node.declare_parameter(name, default, descriptor).value
+            for name, (default, descriptor) in table.items()}
+
+
+def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
+    """The `main()` of a node executable: init, spin, clean shutdown on Ctrl-C."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

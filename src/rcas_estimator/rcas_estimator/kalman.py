@@ -1,0 +1,140 @@
+"""The paper's linear Kalman filter on the track state x = [s, v, a] (eq. 1, 2).
+
+Constant-acceleration model: F and Q for a step Δt and white-jerk intensity q
+(eq. 2); H and R are reduced at every step to the measurements present (eq. 3
+of the paper's Sec. III-A): GNSS track position, tachograph speed, IMU
+acceleration. With all sensors sampled at Δt = 0.1 s this is exactly the
+filter of the paper; a step of another length uses F(Δt), Q(Δt).
+
+Values in, values out: :class:`FilterState` is immutable and every function
+returns a new one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+S, V, A = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Filter parameters (Table I of the paper).
+
+    Attributes:
+        q: Model covariance (jerk intensity), m^2/s^5.
+        var_s: σ1, GNSS track-position measurement variance, m^2.
+        var_v: σ2, tachograph speed measurement variance, (m/s)^2.
+        var_a: σ3, IMU acceleration measurement variance, (m/s^2)^2.
+        p0: Diagonal of the initial error covariance P0.
+    """
+
+    q: float = 1.0
+    var_s: float = 25.0
+    var_v: float = 0.25
+    var_a: float = 0.1
+    p0: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for name in ('q', 'var_s', 'var_v', 'var_a'):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f'FilterConfig.{name} must be a positive number, got {value}')
+
+
+@dataclass(frozen=True)
+class FilterState:
+    """Estimate at time t: mean x = [s, v, a] and covariance P (3x3)."""
+
+    t: float
+    x: np.ndarray = field(repr=False)
+    P: np.ndarray = field(repr=False)
+
+    @property
+    def s(self) -> float:
+        return float(self.x[S])
+
+    @property
+    def v(self) -> float:
+        return float(self.x[V])
+
+    @property
+    def a(self) -> float:
+        return float(self.x[A])
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Measurements taken at one instant; None where a sensor gave nothing."""
+
+    s: float | None = None
+    v: float | None = None
+    a: float | None = None
+
+    def present(self) -> list[int]:
+        return [i for i, z in enumerate((self.s, self.v, self.a)) if z is not None]
+
+    def vector(self) -> np.ndarray:
+        return np.array([z for z in (self.s, self.v, self.a) if z is not None], dtype=float)
+
+
+def transition(dt: float) -> np.ndarray:
+    """F of the constant-acceleration model."""
+    return np.array([[1.0, dt, 0.5 * dt * dt],
+                     [0.0, 1.0, dt],
+                     [0.0, 0.0, 1.0]])
+
+
+def process_noise(dt: float, q: float) -> np.ndarray:
+    """Q of the constant-acceleration model (eq. 2)."""
+    return q * np.array([[dt**5 / 20.0, dt**4 / 8.0, dt**3 / 6.0],
+                         [dt**4 / 8.0, dt**3 / 3.0, dt**2 / 2.0],
+                         [dt**3 / 6.0, dt**2 / 2.0, dt]])
+
+
+def initial_state(t: float, s: float, v: float, a: float, config: FilterConfig) -> FilterState:
+    return FilterState(t, np.array([s, v, a], dtype=float), np.diag(np.array(config.p0, dtype=float)))
+
+
+def predict(state: FilterState, t: float, config: FilterConfig) -> FilterState:
+    """Propagate to time t (t >= state.t)."""
+    dt = t - state.t
+    if dt < 0.0:
+        raise ValueError(f'cannot predict backwards: {state.t} -> {t}')
+    if dt == 0.0:
+        return state
+    F = transition(dt)
+    return FilterState(t, F @ state.x, F @ state.P @ F.T + process_noise(dt, config.q))
+
+
+def measurement_model(z: Measurement, config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
+    """H and R reduced to the measurements present."""
+    rows = z.present()
+    H = np.eye(3)[rows]
+    R = np.diag(np.array([config.var_s, config.var_v, config.var_a])[rows])
+    return H, R
+
+
+def innovation(state: FilterState, z: Measurement,
+               config: FilterConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Innovation y - H x and its covariance S = H P H^T + R."""
+    H, R = measurement_model(z, config)
+    return z.vector() - H @ state.x, H @ state.P @ H.T + R
+
+
+def update(state: FilterState, z: Measurement, config: FilterConfig) -> FilterState:
+    """Measurement update with the measurements present (none: unchanged)."""
+    if not z.present():
+        return state
+    H, _ = measurement_model(z, config)
+    y, S_ = innovation(state, z, config)
+    K = state.P @ H.T @ np.linalg.inv(S_)
+    P = state.P - K @ H @ state.P
+    return FilterState(state.t, state.x + K @ y, 0.5 * (P + P.T))
+
+
+def step(state: FilterState, t: float, z: Measurement, config: FilterConfig) -> FilterState:
+    """One filter step: predict to t, then update with what was measured at t."""
+    return update(predict(state, t, config), z, config)
