@@ -41,3 +41,4 @@
     caution_time_s: 2.0
     max_lateral_m: 1.5
     cam_timeout_s: 3.0
+    lookahead_s: 0.1            # one decision period (0: the paper's eq. 3 exactly)

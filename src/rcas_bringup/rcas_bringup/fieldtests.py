@@ -33,7 +33,7 @@ class RunResult:
     warned: bool
     d_w_m: float               # estimated gap at the first warning
     true_gap_at_warning_m: float
-    trigger_at_warning_m: float  # d_br + d_s + v t_r at the first warning
+    trigger_at_warning_m: float  # d_br + d_s + v t_r + lookahead at the first warning
     warning_lag_s: float       # first warning - warning condition true on the true state
     driver_reaction_s: float   # t_r_bar: braking onset - first warning
     final_gap_m: float         # d_g_bar: true gap at standstill
@@ -57,7 +57,8 @@ def analyse(run: FieldRun, outputs: dict[str, list[Any]], bag_topics: dict[str, 
     tw = to_sec(first.header.stamp)
     i = min(range(len(t_truth)), key=lambda k: abs(t_truth[k] - tw))
     true_gap = truth[i].gap_m
-    trigger = first.braking_distance_m + first.safety_margin_m + first.reaction_distance_m
+    trigger = (first.braking_distance_m + first.safety_margin_m + first.reaction_distance_m
+               + first.lookahead_distance_m)
     t_brake = to_sec(brake.header.stamp) if brake is not None else nan
     return RunResult(
         run=run, approach_kmh=approach_kmh, warned=True, d_w_m=first.gap_m,
@@ -67,7 +68,7 @@ def analyse(run: FieldRun, outputs: dict[str, list[Any]], bag_topics: dict[str, 
 
 
 def table(results: list[RunResult]) -> str:
-    head = ('| v_appr [km/h] | d_w [m] (paper) | true gap at warning [m] | d_br+v*t_r [m] | '
+    head = ('| v_appr [km/h] | d_w [m] (paper) | true gap at warning [m] | d_br+d_s+v*t_r+look [m] | '
             'warning lag [s] | t_r_bar [s] (paper) | d_g_bar [m] (paper) | replay speed |')
     rule = '|' + '---|' * 8
     rows = [head, rule]

@@ -119,12 +119,18 @@ class GraphReplay:
     def settle(self, expect: Counter[str], stats: ReplayStats) -> None:
         """Run callbacks until the expected deliveries happened and nothing is ready."""
         deadline = time.monotonic() + self.delivery_timeout_s
+        ran_since_wait = True
         while True:
             try:
                 # Always timeout 0: the executor then reuses one wait set for every
                 # callback it found ready, instead of rebuilding it per callback.
                 handler, entity, _node = self.executor.wait_for_ready_callbacks(timeout_sec=0.0)
             except TimeoutException:
+                # With timeout 0 rclpy raises this at the end of every batch, even one
+                # that did work: idle only when a fresh wait set finds nothing ready.
+                if ran_since_wait:
+                    ran_since_wait = False
+                    continue
                 waiting = +expect
                 if not waiting:
                     return
@@ -133,6 +139,7 @@ class GraphReplay:
                     return
                 time.sleep(0.0005)
                 continue
+            ran_since_wait = True
             handler()
             if handler.exception() is not None:
                 raise handler.exception()
@@ -173,21 +180,31 @@ class GraphReplay:
         first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
         clock_subs = self._subscribers('/clock')
         wall0 = time.monotonic()
-        now_ns = -1
-        for m in messages:
+        subscribers = {t: self._subscribers(t) for t in player.pubs}
+        batch: list[BagMessage] = []
+        # Messages sharing a log time go out as one batch together with the clock
+        # advancing to that time, then the graph settles once. The executor runs the
+        # /clock and message callbacks of that first wait before any timer can see
+        # the new time, so a timer firing at t has the messages stamped t: the
+        # paper's step k with the measurements of step k.
+        for i, m in enumerate(messages):
             if m.t_ns < first_ns:
+                continue
+            batch.append(m)
+            if i + 1 < len(messages) and messages[i + 1].t_ns == m.t_ns:
                 continue
             if rate > 0.0:
                 delay = wall0 + (m.t_ns - first_ns) * 1e-9 / rate - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            if m.t_ns > now_ns:
-                now_ns = m.t_ns
-                player.publish_clock(now_ns)
-                self.settle(Counter({'/clock': clock_subs}), stats)
-            player.pubs[m.topic].publish(m.raw)
-            stats.messages_in += 1
-            self.settle(Counter({m.topic: self._subscribers(m.topic)}), stats)
+            player.publish_clock(m.t_ns)
+            expect: Counter[str] = Counter({'/clock': clock_subs})
+            for b in batch:
+                player.pubs[b.topic].publish(b.raw)
+                expect[b.topic] += subscribers[b.topic]
+            stats.messages_in += len(batch)
+            batch = []
+            self.settle(expect, stats)
         stats.wall_s = time.monotonic() - wall0
         stats.bag_duration_s = (messages[-1].t_ns - first_ns) * 1e-9
         stats.messages_out = len(player.recorded)

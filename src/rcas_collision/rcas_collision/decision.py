@@ -1,6 +1,12 @@
 """Collision decision for a leader on my track: the paper's trigger (eq. 3).
 
-    warn  <=>  d_br + d_s + v * t_r >= d_g
+    warn  <=>  d_br + d_s + v * t_r + v_c * T_look >= d_g
+
+The last term is ours: the decision runs once per estimate (T = 0.1 s), so
+eq. 3 alone first fires up to one period of closing travel (1.4 m at 50 km/h)
+after the moment it became true. Looking ahead by one period v_c * T (v_c:
+the closing speed) warns at the last decision before the condition holds
+instead of the first after. With T_look = 0 this is exactly eq. 3.
 
 d_g is the gap from my front to the other tram's nearer end, along my track.
 Positions follow the ETSI convention (reference position = centre of the
@@ -37,6 +43,7 @@ class DecisionConfig:
         max_lateral_m: A CAM position farther from my track is on another track
             (parallel tracks run 3-6 m apart centre to centre).
         cam_timeout_s: A tram whose last CAM is older is lost, not judged.
+        lookahead_s: T_look, one decision period (0: eq. 3 exactly).
     """
 
     reaction_time_s: float = 1.0
@@ -44,14 +51,17 @@ class DecisionConfig:
     caution_time_s: float = 2.0
     max_lateral_m: float = 1.5
     cam_timeout_s: float = 3.0
+    lookahead_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ('reaction_time_s', 'caution_time_s', 'max_lateral_m', 'cam_timeout_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise DecisionError(f'{name} must be a positive number, got {value}')
-        if not (math.isfinite(self.safety_margin_m) and self.safety_margin_m >= 0.0):
-            raise DecisionError(f'safety_margin_m must be >= 0, got {self.safety_margin_m}')
+        for name in ('safety_margin_m', 'lookahead_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise DecisionError(f'{name} must be >= 0, got {value}')
 
 
 @dataclass(frozen=True)
@@ -95,6 +105,7 @@ class Decision:
     safety_margin_m: float = math.nan
     speed_mps: float = math.nan
     reaction_time_s: float = math.nan
+    lookahead_distance_m: float = math.nan
     margin_m: float = math.nan
     time_to_collision_s: float = math.inf
 
@@ -154,7 +165,8 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         status = 'no tram ahead on my track' + (f'; {lost} tram(s) lost (no CAM)' if lost else '')
         return Decision(LEVEL_NONE, TYPE_NONE, True, status, **terms)
     nearest = min(placed, key=lambda p: p.gap_m)
-    margin = nearest.gap_m - (braking_distance_m + config.safety_margin_m + reaction)
+    lookahead = max(nearest.closing_mps, 0.0) * config.lookahead_s
+    margin = nearest.gap_m - (braking_distance_m + config.safety_margin_m + reaction + lookahead)
     if margin <= 0.0:
         level = LEVEL_WARNING
     elif margin <= v * config.caution_time_s:
@@ -163,4 +175,5 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         level = LEVEL_NONE
     ttc = nearest.gap_m / nearest.closing_mps if nearest.closing_mps > 0.0 else math.inf
     return Decision(level, nearest.collision_type, True, '', nearest.station_id, nearest.gap_m,
-                    margin_m=margin, time_to_collision_s=max(ttc, 0.0), **terms)
+                    lookahead_distance_m=lookahead, margin_m=margin,
+                    time_to_collision_s=max(ttc, 0.0), **terms)

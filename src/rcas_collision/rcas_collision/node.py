@@ -31,13 +31,15 @@ class CollisionNode(Node):
             'caution_time_s': (2.0, ros.float_param('CAUTION below this margin in s of travel', 0.1, 30.0)),
             'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
             'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost', 0.5, 60.0)),
+            'lookahead_s': (0.1, ros.float_param('Decision period looked ahead (0: eq. 3 exactly)', 0.0, 2.0)),
             'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
         })
         self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
         self.config = DecisionConfig(p['reaction_time_s'], p['safety_margin_m'], p['caution_time_s'],
-                                     p['max_lateral_m'], p['cam_timeout_s'])
+                                     p['max_lateral_m'], p['cam_timeout_s'], p['lookahead_s'])
         self.denm_validity_s = p['denm_validity_s']
         self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
+        self.pending: OrderedDict[tuple[int, int], BrakingPrediction] = OrderedDict()
         self.others: dict[int, Other] = {}
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
@@ -52,9 +54,13 @@ class CollisionNode(Node):
         self.create_timer(1.0, self.on_diagnostics)
 
     def on_state(self, state: TramState) -> None:
-        self.states[(state.header.stamp.sec, state.header.stamp.nanosec)] = state
+        key = (state.header.stamp.sec, state.header.stamp.nanosec)
+        self.states[key] = state
         while len(self.states) > 50:
             self.states.popitem(last=False)
+        pred = self.pending.pop(key, None)
+        if pred is not None:
+            self.judge(state, pred)
 
     def on_cam(self, cam: Cam) -> None:
         self.others[cam.station_id] = Other(
@@ -62,12 +68,20 @@ class CollisionNode(Node):
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m)
 
     def on_prediction(self, pred: BrakingPrediction) -> None:
-        state = self.states.get((pred.header.stamp.sec, pred.header.stamp.nanosec))
+        key = (pred.header.stamp.sec, pred.header.stamp.nanosec)
+        state = self.states.get(key)
         if state is None:
-            self.counts['prediction without its state'] += 1
-            self.get_logger().warning('braking prediction for a state never received',
-                                      throttle_duration_sec=1.0)
+            # The prediction overtook its state (two topics, no order between them): wait for it.
+            self.pending[key] = pred
+            while len(self.pending) > 10:
+                self.pending.popitem(last=False)
+                self.counts['prediction without its state'] += 1
+                self.get_logger().warning('braking prediction for a state never received',
+                                          throttle_duration_sec=1.0)
             return
+        self.judge(state, pred)
+
+    def judge(self, state: TramState, pred: BrakingPrediction) -> None:
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
                   state.direction or 1, state.valid, state.status)
         d = decide(own, pred.stopping_distance_m, pred.valid, list(self.others.values()),
@@ -90,6 +104,7 @@ class CollisionNode(Node):
         msg.gap_m, msg.braking_distance_m = d.gap_m, d.braking_distance_m
         msg.reaction_distance_m, msg.safety_margin_m = d.reaction_distance_m, d.safety_margin_m
         msg.speed_mps, msg.reaction_time_s = d.speed_mps, d.reaction_time_s
+        msg.lookahead_distance_m = d.lookahead_distance_m
         msg.margin_m, msg.time_to_collision_s = d.margin_m, d.time_to_collision_s
         return msg
 

@@ -20,5 +20,7 @@ float64 reaction_distance_m      # v * t_r
 float64 safety_margin_m          # d_s
 float64 speed_mps                # v used in the decision
 float64 reaction_time_s          # t_r
-float64 margin_m                 # d_g - (d_br + d_s + v*t_r); <= 0 warns
+float64 lookahead_distance_m     # closing speed * one decision period: warn at the last
+                                 # decision before eq. 3 holds, not the first after
+float64 margin_m                 # d_g - (d_br + d_s + v*t_r + lookahead); <= 0 warns
 float64 time_to_collision_s      # gap over closing speed (inf when not closing)

@@ -1,0 +1,61 @@
+"""The braking node over real DDS: one prediction per state, invalid input answered, not dropped."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from rcas_braking.model import BrakingError
+from rcas_braking.node import BrakingNode
+from rcas_common import ros
+from rcas_common.testing import ros_context, spin_until
+from rcas_msgs.msg import BrakingPrediction, TramState
+
+
+def state(t, v, valid=True):
+    m = TramState()
+    m.header.stamp = ros.to_stamp(t)
+    m.speed_mps = v
+    m.valid = valid
+    m.status = '' if valid else 'no GNSS fix yet'
+    return m
+
+
+def test_predictions_for_valid_and_invalid_states():
+    with ros_context() as ctx:
+        node = BrakingNode(context=ctx, namespace='/t_brk')
+        probe = Node('probe', context=ctx)
+        out = []
+        probe.create_subscription(BrakingPrediction, '/t_brk/braking/prediction', out.append, ros.STATE_QOS)
+        pub = probe.create_publisher(TramState, '/t_brk/state', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for i, (v, valid) in enumerate([(38.9 / 3.6, True), (math.nan, True), (90.0, True),
+                                        (5.0, False), (49.8 / 3.6, True)]):
+            pub.publish(state(100.0 + i * 0.1, v, valid))
+        assert spin_until(ex, lambda: len(out) == 5)
+        assert out[0].valid and out[0].stopping_distance_m + 38.9 / 3.6 == pytest.approx(40.1, abs=0.5)
+        assert out[0].trajectory[-1].speed_mps == 0.0
+        assert out[0].trajectory[1].t_s == pytest.approx(0.1)
+        assert not out[1].valid and 'initial speed' in out[1].status
+        assert not out[2].valid and 'maximum speed' in out[2].status
+        assert not out[3].valid and out[3].status.startswith('state not valid')
+        assert out[4].valid  # still working after the bad ones
+        assert ros.to_sec(out[4].header.stamp) == pytest.approx(100.4)
+        assert node.counts['rejected input'] == 2
+        node.destroy_node()
+        probe.destroy_node()
+
+
+def test_bad_tram_type_file_stops_the_node_with_the_field_named(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: X\nmass_kg: 1\n')
+    with ros_context() as ctx:
+        with pytest.raises(BrakingError, match='missing field'):
+            BrakingNode(context=ctx, parameter_overrides=[Parameter('tram_type_file', value=str(bad))])

@@ -1,0 +1,55 @@
+"""The entry script: four nodes, each in its own process, stopped cleanly by Ctrl-C."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from rcas_bringup.tram import NODES, parse_overrides
+from rcas_common import ros
+from rcas_common.testing import domain_for_this_process, ros_context, spin_until
+from rcas_msgs.msg import TramState
+
+
+def test_overrides_parse():
+    assert parse_overrides(['collision.safety_margin_m:=5.0']) == {'collision': ['safety_margin_m:=5.0']}
+
+
+def test_processes_mode_runs_four_nodes_and_stops_on_sigint():
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_for_this_process()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-m', 'rcas_bringup.tram', '--processes',
+                             '--namespace', '/t_proc', '-p', 'estimator.station_id:=42'],
+                            env=env, start_new_session=True)
+    try:
+        with ros_context() as ctx:
+            probe = Node('probe', context=ctx)
+            states = []
+            probe.create_subscription(TramState, '/t_proc/state', states.append, ros.STATE_QOS)
+            ex = SingleThreadedExecutor(context=ctx)
+            ex.add_node(probe)
+
+            def all_up():
+                names = {(n, ns) for n, ns in probe.get_node_names_and_namespaces()}
+                return all((name, '/t_proc') in names for _, _, name, _ in NODES)
+
+            assert spin_until(ex, all_up, timeout_s=30.0)
+            # No sensors: the estimator says so at 10 Hz instead of going quiet.
+            assert spin_until(ex, lambda: len(states) >= 5, timeout_s=10.0)
+            assert not states[-1].valid and states[-1].status == 'no GNSS fix yet'
+            assert states[-1].station_id == 42
+            probe.destroy_node()
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
+        assert proc.wait(timeout=20) == 0
+        time.sleep(0.2)
+        ps = subprocess.run(['pgrep', '-g', str(proc.pid)], capture_output=True, text=True)
+        assert ps.stdout.strip() == '', f'children left: {ps.stdout}'
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)

@@ -1,0 +1,79 @@
+"""The collision node over real DDS: one decision per prediction, DENM requests, degraded status."""
+
+from __future__ import annotations
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from rcas_collision.node import CollisionNode
+from rcas_common import ros
+from rcas_common.testing import ros_context, spin_until
+from rcas_common.track_map import TrackMap, default_map_path
+from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, DenmRequest, TramState
+
+
+def test_warning_denm_and_degraded():
+    depot = TrackMap.from_geojson_file(default_map_path())
+    lead = depot.point_at('depot_1', 600.0)
+    with ros_context() as ctx:
+        node = CollisionNode(context=ctx, namespace='/t_col')
+        probe = Node('probe', context=ctx)
+        warnings, requests, diags = [], [], []
+        probe.create_subscription(CollisionWarning, '/t_col/collision/warning', warnings.append, ros.STATE_QOS)
+        probe.create_subscription(DenmRequest, '/t_col/denm/request', requests.append, ros.STATE_QOS)
+        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        st_pub = probe.create_publisher(TramState, '/t_col/state', ros.STATE_QOS)
+        pr_pub = probe.create_publisher(BrakingPrediction, '/t_col/braking/prediction', ros.STATE_QOS)
+        cam_pub = probe.create_publisher(Cam, '/t_col/v2x/cam_received', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: st_pub.get_subscription_count() and pr_pub.get_subscription_count()
+                          and cam_pub.get_subscription_count())
+        t0 = 1000.0
+        cam = Cam()
+        cam.header.stamp = ros.to_stamp(t0)
+        cam.station_id, cam.latitude_deg, cam.longitude_deg = 2, lead.latitude_deg, lead.longitude_deg
+        cam.heading_deg, cam.speed_mps, cam.vehicle_length_m = lead.heading_deg, 0.0, 15.1
+        cam_pub.publish(cam)
+        assert spin_until(ex, lambda: 2 in node.others)
+
+        def tick(t, s, v, d_br, valid=True):
+            st = TramState()
+            st.header.stamp = ros.to_stamp(t)
+            st.track_id, st.s_m, st.speed_mps, st.direction, st.valid = 'depot_1', s, v, 1, valid
+            st.status = '' if valid else 'position uncertainty 11.0 m > 10.0 m'
+            pr = BrakingPrediction()
+            pr.header = st.header
+            pr.stopping_distance_m, pr.valid = d_br, valid
+            st_pub.publish(st)
+            assert spin_until(ex, lambda: (st.header.stamp.sec, st.header.stamp.nanosec) in node.states)
+            pr_pub.publish(pr)
+            n = len(warnings)
+            assert spin_until(ex, lambda: len(warnings) > n)
+            return warnings[-1]
+
+        w = tick(t0 + 0.1, 500.0, 10.0, 30.0)
+        assert w.level == CollisionWarning.LEVEL_NONE and w.judged
+        assert w.gap_m == pytest.approx(84.9, abs=0.01) and w.margin_m == pytest.approx(84.9 - 30.0 - 10.0 - 1.0, abs=0.01)  # 1 m lookahead
+        w = tick(t0 + 0.2, 550.0, 10.0, 30.0)   # gap 34.9 <= 30 + 10
+        assert w.level == CollisionWarning.LEVEL_WARNING and w.other_station_id == 2
+        assert w.collision_type == CollisionWarning.TYPE_REAR_END
+        assert w.braking_distance_m == 30.0 and w.reaction_distance_m == pytest.approx(10.0)
+        assert spin_until(ex, lambda: requests and requests[-1].active)
+        assert requests[-1].cause_code == 97 and requests[-1].sub_cause_code == 1
+        w = tick(t0 + 0.3, 550.0, 0.0, 0.0)     # stopped: the risk clears, the DENM is cancelled
+        assert w.level != CollisionWarning.LEVEL_WARNING
+        assert spin_until(ex, lambda: not requests[-1].active)
+        w = tick(t0 + 0.4, 550.0, 5.0, 5.0, valid=False)
+        assert not w.judged and 'own state not valid' in w.status
+
+        def degraded():
+            return any(s.level == DiagnosticStatus.ERROR and s.message.startswith('degraded')
+                       for d in diags for s in d.status if s.name.startswith('/t_col/collision'))
+
+        assert spin_until(ex, degraded, timeout_s=3.0)
+        node.destroy_node()
+        probe.destroy_node()

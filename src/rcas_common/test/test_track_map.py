@@ -1,0 +1,101 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+from pyproj import Geod
+
+from rcas_common.track_map import TrackMap, TrackMapError, default_map_path, heading_difference_deg
+
+
+def line(coords, fid='t1'):
+    return {'type': 'Feature', 'id': fid, 'properties': {},
+            'geometry': {'type': 'LineString', 'coordinates': coords}}
+
+
+def collection(*features):
+    return {'type': 'FeatureCollection', 'features': list(features)}
+
+
+@pytest.fixture(scope='module')
+def depot() -> TrackMap:
+    return TrackMap.from_geojson_file(default_map_path())
+
+
+def test_depot_map_report(depot):
+    assert depot.report.tracks == 1
+    assert depot.report.length_km == pytest.approx(1.0, abs=0.002)
+    assert depot.crs.to_epsg() == 32634  # Ostrava, 18.2 E: UTM zone 34N
+    assert 'EPSG:32634' in str(depot.report)
+
+
+def test_round_trip_s_to_latlon_and_back(depot):
+    for s in (0.0, 1.0, 123.45, 500.0, 999.0):
+        p = depot.point_at('depot_1', s)
+        proj = depot.project(p.latitude_deg, p.longitude_deg)
+        assert proj.track_id == 'depot_1'
+        assert proj.s_m == pytest.approx(s, abs=1e-6)
+        assert proj.distance_m < 1e-6
+
+
+def test_lateral_offset_and_true_heading(depot):
+    p = depot.point_at('depot_1', 400.0)
+    # The map was drawn on a geodesic of azimuth 72 deg: heading is true north, not grid north.
+    assert p.heading_deg == pytest.approx(72.0, abs=0.01)
+    geod = Geod(ellps='WGS84')
+    lon, lat, _ = geod.fwd(p.longitude_deg, p.latitude_deg, p.heading_deg - 90.0, 3.0)  # 3 m left
+    proj = depot.project(lat, lon)
+    assert proj.s_m == pytest.approx(400.0, abs=0.01)
+    assert proj.lateral_m == pytest.approx(3.0, abs=0.01)
+    lon, lat, _ = geod.fwd(p.longitude_deg, p.latitude_deg, p.heading_deg + 90.0, 3.0)
+    assert depot.project(lat, lon).lateral_m == pytest.approx(-3.0, abs=0.01)
+
+
+def test_altitude_interpolated_and_missing():
+    m = TrackMap.from_geojson(collection(line([[18.0, 49.0, 200.0], [18.001, 49.0, 210.0]])))
+    half = m.tracks['t1'].length_m / 2
+    assert m.point_at('t1', half).altitude_m == pytest.approx(205.0)
+    flat = TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.001, 49.0]])))
+    assert math.isnan(flat.point_at('t1', 1.0).altitude_m)
+
+
+def test_nearest_of_two_tracks():
+    m = TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.01, 49.0]], 'a'),
+                                         line([[18.0, 49.001], [18.01, 49.001]], 'b')))
+    assert m.project(49.0002, 18.005).track_id == 'a'
+    assert m.project(49.0008, 18.005).track_id == 'b'
+    assert m.project(49.0008, 18.005, ['a']).track_id == 'a'
+
+
+@pytest.mark.parametrize('data, message', [
+    ({'type': 'Feature'}, 'FeatureCollection'),
+    (collection(), 'no LineString'),
+    (collection(line([[18.0, 49.0]], 'short')), 'feature short: LineString with fewer than 2 points'),
+    (collection(line([[18.0, 49.0], [float('nan'), 49.0]], 'bad')), 'feature bad: NaN'),
+    (collection(line([[18.0, 49.0], [18.0, 95.0]], 'far')), 'feature far: coordinate outside'),
+    (collection(line([[18.0, 49.0], [18.0, 49.0]], 'dot')), 'feature dot: zero-length'),
+    (collection(line([[18.0, 49.0], ['x', 49.0]], 'txt')), 'feature txt: bad coordinate'),
+])
+def test_broken_input_names_the_feature(data, message):
+    with pytest.raises(TrackMapError, match=message):
+        TrackMap.from_geojson(data)
+
+
+def test_unreadable_file(tmp_path):
+    with pytest.raises(TrackMapError, match='cannot read map'):
+        TrackMap.from_geojson_file(tmp_path / 'missing.geojson')
+    bad = tmp_path / 'bad.geojson'
+    bad.write_text('{not json')
+    with pytest.raises(TrackMapError, match='not valid JSON'):
+        TrackMap.from_geojson_file(bad)
+
+
+def test_duplicate_vertices_dropped_and_counted():
+    m = TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.0, 49.0], [18.001, 49.0]])))
+    assert m.report.dropped_duplicate_vertices == 1
+    assert len(m.tracks['t1'].xy) == 2
+
+
+def test_heading_difference():
+    assert heading_difference_deg(350.0, 10.0) == pytest.approx(20.0)
+    assert heading_difference_deg(0.0, 180.0) == pytest.approx(180.0)

@@ -1,0 +1,110 @@
+"""Sensor checks, fusion order and validity of the track estimator."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rcas_common.track_map import TrackMap, default_map_path
+from rcas_estimator.estimator import EstimatorConfig, EstimatorError, TrackEstimator
+
+
+@pytest.fixture(scope='module')
+def depot() -> TrackMap:
+    return TrackMap.from_geojson_file(default_map_path())
+
+
+def fix_at(depot, s, lateral=0.0):
+    p = depot.point_at('depot_1', s)
+    return p.latitude_deg, p.longitude_deg
+
+
+def test_invalid_until_first_fix_then_tracks(depot):
+    est = TrackEstimator(depot, EstimatorConfig())
+    est.add_speed(0.0, 5.0)
+    est.process(0.0)
+    assert est.estimate(0.0) is None
+    assert est.add_gnss(0.1, *fix_at(depot, 100.0)) is None
+    est.process(0.1)
+    e = est.estimate(0.1)
+    assert e.valid and e.track_id == 'depot_1'
+    assert e.s_m == pytest.approx(100.0, abs=1e-6)
+    assert e.speed_mps == pytest.approx(5.0)  # initialised from the latest tachograph speed
+    assert e.heading_deg == pytest.approx(72.0, abs=0.01)
+
+
+def test_antenna_offset_and_direction(depot):
+    est = TrackEstimator(depot, EstimatorConfig(antenna_offset_m=2.0, direction=-1))
+    est.add_gnss(0.0, *fix_at(depot, 300.0))
+    est.process(0.0)
+    e = est.estimate(0.0)
+    assert e.s_m == pytest.approx(298.0, abs=1e-6)  # the front is 2 m further along -s
+    assert e.heading_deg == pytest.approx(252.0, abs=0.01)
+
+
+@pytest.mark.parametrize('call, reason', [
+    (lambda e, d: e.add_gnss(1.0, math.nan, 18.2), 'gnss: NaN position'),
+    (lambda e, d: e.add_gnss(1.0, 91.0, 18.2), 'gnss: position out of WGS84 range'),
+    (lambda e, d: e.add_gnss(1.0, *fix_at(d, 10.0), has_fix=False), 'gnss: no fix'),
+    (lambda e, d: e.add_gnss(1.0, 49.9, 18.2), 'gnss: fix'),  # kilometres off the track
+    (lambda e, d: e.add_speed(1.0, -1.0), 'speed: negative speed'),
+    (lambda e, d: e.add_speed(1.0, math.nan), 'speed: NaN speed'),
+    (lambda e, d: e.add_speed(1.0, 80.0), 'speed: speed out of range'),
+    (lambda e, d: e.add_accel(1.0, math.inf), 'accel: NaN acceleration'),
+    (lambda e, d: e.add_accel(1.0, 20.0), 'accel: acceleration out of range'),
+])
+def test_bad_input_is_rejected_and_counted(depot, call, reason):
+    est = TrackEstimator(depot, EstimatorConfig())
+    assert call(est, depot) is not None
+    assert sum(est.rejected.values()) == 1
+    assert next(iter(est.rejected)).startswith(reason)
+    assert not est._pending
+
+
+def test_old_and_duplicate_stamps_rejected(depot):
+    est = TrackEstimator(depot, EstimatorConfig())
+    assert est.add_gnss(1.0, *fix_at(depot, 10.0)) is None
+    assert est.add_gnss(1.0, *fix_at(depot, 10.0)) == 'stamp not newer than the previous message'
+    assert est.add_gnss(0.5, *fix_at(depot, 10.0)) == 'stamp not newer than the previous message'
+    est.process(2.0)
+    assert est.add_speed(0.9, 3.0) == 'stamp older than the estimate'
+    assert est.rejected['gnss: stamp not newer than the previous message'] == 2
+    assert est.rejected['speed: stamp older than the estimate'] == 1
+
+
+def test_measurements_sharing_a_stamp_make_one_step(depot):
+    est = TrackEstimator(depot, EstimatorConfig())
+    for k in range(10):
+        t = k * 0.1
+        est.add_gnss(t, *fix_at(depot, 100.0))
+        est.add_accel(t, 0.0)
+        if k % 5 == 0:
+            est.add_speed(t, 0.0)
+    assert est.process(1.0) == 10
+
+
+def test_dead_reckoning_on_odometry_then_invalid_without_sensors(depot):
+    est = TrackEstimator(depot, EstimatorConfig(max_position_std_m=3.0, gnss_timeout_s=2.0))
+    est.add_gnss(0.0, *fix_at(depot, 100.0))
+    for k in range(1, 300):
+        est.add_speed(k * 0.1, 0.0)
+    est.process(1.0)
+    assert est.estimate(1.0).valid and est.estimate(1.0).status == ''
+    est.process(30.0)
+    e = est.estimate(30.0)
+    # The tachograph alone carries the position: valid, but the status says so.
+    assert e.valid and e.status.startswith('dead reckoning: no GNSS fix for 30.0 s')
+    assert 1.0 < e.position_std_m < 3.0
+    # Then every sensor stops: the covariance grows until the estimate is not valid.
+    stds = [est.estimate(30.0 + dt).position_std_m for dt in (1.0, 2.0, 4.0)]
+    assert stds == sorted(stds)
+    e = est.estimate(34.0)
+    assert not e.valid and 'position uncertainty' in e.status
+
+
+def test_config_errors(depot):
+    with pytest.raises(EstimatorError, match='direction'):
+        EstimatorConfig(direction=0)
+    with pytest.raises(EstimatorError, match='not in the map'):
+        TrackEstimator(depot, EstimatorConfig(track_id='nope'))

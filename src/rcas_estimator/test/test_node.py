@@ -1,0 +1,88 @@
+"""The estimator node over real DDS: bad input is logged, counted, and the node keeps publishing."""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import NavSatFix, NavSatStatus
+
+from rcas_common import ros
+from rcas_common.testing import ros_context, spin_until
+from rcas_common.track_map import TrackMap, default_map_path
+from rcas_estimator.node import EstimatorNode
+from rcas_msgs.msg import TramState
+
+
+def fix(t, lat, lon, status=NavSatStatus.STATUS_FIX):
+    m = NavSatFix()
+    m.header.stamp = ros.to_stamp(t)
+    m.status.status = status
+    m.latitude, m.longitude = lat, lon
+    return m
+
+
+def speed(t, v):
+    m = TwistStamped()
+    m.header.stamp = ros.to_stamp(t)
+    m.twist.linear.x = v
+    return m
+
+
+def test_bad_input_counted_and_node_keeps_publishing():
+    depot = TrackMap.from_geojson_file(default_map_path())
+    p = depot.point_at('depot_1', 200.0)
+    with ros_context() as ctx:
+        node = EstimatorNode(context=ctx, namespace='/t_est',
+                             parameter_overrides=[Parameter('station_id', value=7)])
+        probe = Node('probe', context=ctx)
+        states, diags = [], []
+        probe.create_subscription(TramState, '/t_est/state', states.append, ros.STATE_QOS)
+        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        gnss = probe.create_publisher(NavSatFix, '/t_est/gnss/fix', 10)
+        tacho = probe.create_publisher(TwistStamped, '/t_est/tacho/twist', 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: gnss.get_subscription_count() > 0 and states)
+        assert not states[-1].valid and states[-1].status == 'no GNSS fix yet'
+        t0 = node.get_clock().now().nanoseconds * 1e-9
+        gnss.publish(fix(t0, p.latitude_deg, p.longitude_deg))
+        assert spin_until(ex, lambda: states[-1].valid)
+        assert states[-1].station_id == 7
+        assert abs(states[-1].s_m - 200.0) < 1e-3
+        gnss.publish(fix(t0 + 0.1, math.nan, p.longitude_deg))          # NaN
+        gnss.publish(fix(t0 + 0.2, 95.0, p.longitude_deg))              # out of range
+        gnss.publish(fix(t0 - 5.0, p.latitude_deg, p.longitude_deg))    # older stamp
+        gnss.publish(fix(t0 + 0.3, p.latitude_deg, p.longitude_deg, NavSatStatus.STATUS_NO_FIX))
+        tacho.publish(speed(t0 + 0.1, -2.0))                            # negative
+        tacho.publish(speed(t0 + 0.2, math.nan))                        # NaN
+
+        def counted():
+            return sum(node.core.rejected.values()) == 6
+
+        assert spin_until(ex, counted)
+        n = len(states)
+        assert spin_until(ex, lambda: len(states) >= n + 3)  # still publishing
+        assert states[-1].valid
+
+        def diag_total():
+            for d in diags:
+                for s in d.status:
+                    if s.name.startswith('/t_est/estimator'):
+                        values = {kv.key: kv.value for kv in s.values}
+                        if values.get('rejected total') == '6':
+                            return values
+            return None
+
+        assert spin_until(ex, lambda: diag_total() is not None, timeout_s=3.0)
+        values = diag_total()
+        assert values['rejected gnss: NaN position'] == '1'
+        assert values['rejected gnss: stamp not newer than the previous message'] == '1'
+        assert values['rejected speed: negative speed'] == '1'
+        node.destroy_node()
+        probe.destroy_node()
