@@ -109,20 +109,31 @@ def stop_children(children: list[subprocess.Popen], grace_s: float = 3.0) -> Non
 
 def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
                   overrides: dict[str, list[str]]) -> int:
-    children = []
+    stop = []
+
+    def request_stop(signum: int, _frame: Any) -> None:
+        stop.append(signum)
+
+    # Explicit handlers: a shell starts background jobs with SIGINT ignored, and a
+    # service manager stops with SIGTERM; both must still bring the children down.
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    children: list[subprocess.Popen] = []
     try:
         for pkg, exe, name, _ in NODES:
             cmd = executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time,
                                                   overrides.get(name, ()))
             children.append(subprocess.Popen(cmd))
-        while all(c.poll() is None for c in children):
-            time.sleep(0.2)
-        failed = [c for c in children if c.poll() not in (None, 0)]
-        return 1 if failed else 0
-    except KeyboardInterrupt:
-        return 0
+        while not stop and all(c.poll() is None for c in children):
+            time.sleep(0.1)
+        if stop:
+            return 0
+        failed = [c.args[1] for c in children if c.poll() not in (None, 0)]
+        print(f'rcas_tram: node process(es) ended: {failed}', file=sys.stderr)
+        return 1
     finally:
         stop_children(children)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
