@@ -92,8 +92,6 @@ def test_outputs_of_every_node_are_recorded(replayed):
 
 def test_bad_input_in_a_bag_is_rejected_counted_and_the_warning_still_comes(bags_dir, tmp_path):
     """NaN and out-of-range fixes, negative and NaN speeds, stale stamps injected into a field run."""
-    from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import NavSatFix
 
     run = FIELD_RUNS[1]
     msgs = []

@@ -16,16 +16,12 @@ from rclpy.node import Node
 
 from rcas_braking.model import Adhesion, BrakingError, TramType, predict_braking, resample
 from rcas_common import ros
+from rcas_common.paths import share_file
 from rcas_msgs.msg import BrakingPrediction, TramState, TrajectoryPoint
 
 
 def default_tram_type_file() -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory('rcas_braking')) / 'config' / 'varioLF.yaml'
-    except (ImportError, LookupError, OSError, ValueError):
-        return Path(__file__).resolve().parent.parent / 'config' / 'varioLF.yaml'
+    return share_file('rcas_braking', 'config/varioLF.yaml')
 
 
 class BrakingNode(Node):
@@ -82,7 +78,7 @@ class BrakingNode(Node):
             return
         coarse = resample(traj, self.output_step)
         out.trajectory = [TrajectoryPoint(t_s=float(t), s_m=float(s), speed_mps=float(v))
-                          for t, s, v in zip(coarse.t, coarse.s, coarse.v)]
+                          for t, s, v in zip(coarse.t, coarse.s, coarse.v, strict=False)]
         out.stopping_distance_m = traj.stopping_distance_m
         out.stopping_time_s = traj.stopping_time_s
         out.valid = True

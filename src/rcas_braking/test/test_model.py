@@ -67,8 +67,8 @@ def test_wet_rail_caps_deceleration(vario):
 def test_trajectory_is_monotone_and_ends_at_standstill(vario):
     traj = predict_braking(13.0, vario)
     assert traj.v[0] == 13.0 and traj.v[-1] == 0.0
-    assert all(b <= a for a, b in zip(traj.v, traj.v[1:]))
-    assert all(b >= a for a, b in zip(traj.s, traj.s[1:]))
+    assert all(b <= a for a, b in zip(traj.v, traj.v[1:], strict=False))
+    assert all(b >= a for a, b in zip(traj.s, traj.s[1:], strict=False))
     coarse = resample(traj, 0.1)
     assert coarse.t[1] == pytest.approx(0.1) and coarse.s[-1] == traj.s[-1]
 

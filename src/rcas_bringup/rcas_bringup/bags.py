@@ -19,6 +19,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from rcas_common.paths import share_file
+
 
 class BagError(RuntimeError):
     """A bag that cannot be written or read as asked."""
@@ -26,15 +28,7 @@ class BagError(RuntimeError):
 
 def msgs_dir() -> Path:
     """The installed share/rcas_msgs/msg (the source tree as a fallback)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = Path(get_package_share_directory('rcas_msgs')) / 'msg'
-        if path.is_dir():
-            return path
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[2] / 'rcas_msgs' / 'msg'
+    return share_file('rcas_msgs', 'msg')
 
 
 @lru_cache(maxsize=1)

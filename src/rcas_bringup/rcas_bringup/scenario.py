@@ -220,7 +220,7 @@ def generate(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioC
     # Tachograph at 2 Hz: a stopped wheel reads exactly 0.
     tacho_t = np.round(np.arange(0.0, t_end + 1e-9, 0.5), 9)
     slip = _wheel_slip(tacho_t, truth, cfg)
-    for t, extra in zip(tacho_t, slip):
+    for t, extra in zip(tacho_t, slip, strict=True):
         v = truth['v'][at(t)]
         reading = 0.0 if v == 0.0 else max(0.0, v + extra + rng.normal(0.0, cfg.tacho_std_mps))
         tw = TwistStamped()

@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from rcas_common.paths import share_file
+
 # (package, executable, node name, node class import path)
 NODES = (
     ('rcas_estimator', 'estimator_node', 'estimator', 'rcas_estimator.node:EstimatorNode'),
@@ -32,15 +34,7 @@ NODES = (
 
 
 def default_params_file() -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = Path(get_package_share_directory('rcas_bringup')) / 'config' / 'tram.yaml'
-        if path.exists():
-            return path
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parent.parent / 'config' / 'tram.yaml'
+    return share_file('rcas_bringup', 'config/tram.yaml')
 
 
 def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,

@@ -66,9 +66,9 @@ def test_generator_reproduces_the_bundled_bag(tmp_path):
     fresh = list(read_bag(path))
     bundled = list(read_bag(BUNDLED / run.bag_name))
     assert len(fresh) == len(bundled)
-    for a, b in zip(fresh, bundled):
+    for a, b in zip(fresh, bundled, strict=True):
         assert (a.topic, a.t_ns, a.msgtype) == (b.topic, b.t_ns, b.msgtype)
     # compare decoded values of one sensor (CDR padding may differ, values may not)
     fa = [m.decode() for m in fresh if m.topic.endswith('gnss/fix')]
     fb = [m.decode() for m in bundled if m.topic.endswith('gnss/fix')]
-    assert all(x.latitude == y.latitude and x.longitude == y.longitude for x, y in zip(fa, fb))
+    assert all(x.latitude == y.latitude and x.longitude == y.longitude for x, y in zip(fa, fb, strict=True))

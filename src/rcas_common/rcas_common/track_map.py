@@ -22,6 +22,8 @@ from typing import Any, Iterable
 import numpy as np
 from pyproj import CRS, Geod, Transformer
 
+from rcas_common.paths import share_file
+
 _GEOD = Geod(ellps='WGS84')
 
 
@@ -89,16 +91,8 @@ class MapReport:
 
 
 def default_map_path(name: str = 'depot_straight.geojson') -> Path:
-    """Path of a map shipped with this package (installed share/ or source tree)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        path = Path(get_package_share_directory('rcas_common')) / 'maps' / name
-        if path.exists():
-            return path
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return Path(__file__).resolve().parent.parent / 'maps' / name
+    """Path of a map shipped with this package."""
+    return share_file('rcas_common', f'maps/{name}')
 
 
 def utm_crs_for(lon_deg: float, lat_deg: float) -> CRS:

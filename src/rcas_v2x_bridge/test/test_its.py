@@ -45,7 +45,7 @@ def test_moving_tram_sends_on_position_change():
     # 10 m/s: more than 4 m after 0.5 s
     sent = run_rules(10.0)
     assert sent[:4] == [0.0, 0.5, 1.0, 1.5]
-    assert all(b - a == pytest.approx(0.5) for a, b in zip(sent, sent[1:]))
+    assert all(b - a == pytest.approx(0.5) for a, b in zip(sent, sent[1:], strict=False))
 
 
 def test_heading_change_triggers():
@@ -64,7 +64,7 @@ def test_after_dynamics_stop_interval_returns_to_max():
         if send:
             sent.append(t)
     # T_GenCam = 0.5 s is kept for N_GenCam = 3 CAMs after the last dynamic one, then 1 s.
-    gaps = [round(b - a, 3) for a, b in zip(sent, sent[1:])]
+    gaps = [round(b - a, 3) for a, b in zip(sent, sent[1:], strict=False)]
     assert gaps[-1] == 1.0
     assert 0.5 in gaps
 
