@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'braking_node = rcas_braking.node:main',
+            'braking_plot = rcas_braking.plot:main',
         ],
     },
 )

@@ -3,6 +3,9 @@
 Subscribes:  state               rcas_msgs/TramState
 Publishes:   braking/prediction  rcas_msgs/BrakingPrediction (one per state)
              /diagnostics        diagnostic_msgs/DiagnosticArray at 1 Hz
+
+The grade ahead comes from the track map's heights where it has them (the
+GeoJSON's third coordinate), else from the `grade` parameter.
 """
 
 from __future__ import annotations
@@ -14,10 +17,22 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
-from rcas_braking.model import Adhesion, BrakingError, TramType, predict_braking, resample
+from rcas_braking.model import (
+    Adhesion,
+    BoundSpec,
+    BrakingError,
+    GradeProfile,
+    TramType,
+    predict_braking,
+    torque_from_motion,
+    upper_stopping_distance,
+)
 from rcas_common import ros
 from rcas_common.paths import share_file
+from rcas_common.track_map import TrackMap, default_map_path
 from rcas_msgs.msg import BrakingPrediction, TramState, TrajectoryPoint
+
+INITIAL_TORQUE_MODES = ('zero', 'from_acceleration')
 
 
 def default_tram_type_file() -> Path:
@@ -28,23 +43,42 @@ class BrakingNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('braking', **kwargs)
         p = ros.declare_parameters(self, {
-            'tram_type_file': ('', ros.text_param('Tram type YAML (empty: bundled VarioLF)')),
+            'tram_type_file': ('', ros.plain_param('Tram type YAML (empty: bundled VarioLF)')),
+            'map_file': ('', ros.plain_param('Track map GeoJSON for the grade (empty: bundled depot track)')),
             'adhesion_a': (0.54, ros.float_param('Adhesion curve a', 0.01, 10.0)),
             'adhesion_b': (1.2, ros.float_param('Adhesion curve b (> a)', 0.02, 20.0)),
             'adhesion_c': (1.0, ros.float_param('Adhesion curve c (dry 1.0, wet 0.2)', 0.01, 5.0)),
             'adhesion_d': (1.0, ros.float_param('Adhesion curve d (dry 1.0, wet 0.2)', 0.01, 5.0)),
-            'grade': (0.0, ros.float_param('Track grade, rise over run (+ uphill)', -0.1, 0.1)),
-            'integration_step_s': (0.05, ros.float_param('Predictor RK4 step (0.05 s: < 1 mm error)', 0.001, 0.2)),
+            'grade': (0.0, ros.float_param('Grade where the map has no heights (+ uphill)', -0.15, 0.15)),
+            'grade_lookahead_m': (300.0, ros.float_param('Length of the grade profile taken from the map',
+                                                         10.0, 5000.0)),
+            'initial_torque': ('zero', ros.plain_param(
+                "Motor torque when braking starts: 'zero' (the paper) or 'from_acceleration' "
+                '(the torque that explains the estimated acceleration)')),
             'output_step_s': (0.1, ros.float_param('Time step of the published trajectory', 0.01, 1.0)),
+            'bound_speed_sigmas': (2.0, ros.float_param('Upper bound: speed + k sigma', 0.0, 5.0)),
+            'bound_mass_tolerance': (0.05, ros.float_param('Upper bound: mass + this fraction', 0.0, 0.5)),
+            'bound_adhesion_c': (0.0, ros.float_param('Upper bound: adhesion c (0: nominal)', 0.0, 5.0)),
+            'bound_adhesion_d': (0.0, ros.float_param('Upper bound: adhesion d (0: nominal)', 0.0, 5.0)),
         })
+        if p['initial_torque'] not in INITIAL_TORQUE_MODES:
+            raise BrakingError(f"initial_torque must be one of {INITIAL_TORQUE_MODES}, got {p['initial_torque']!r}")
         path = p['tram_type_file'] or default_tram_type_file()
         self.tram = TramType.from_yaml(path)  # a bad file stops the node with the field named
         self.adhesion = Adhesion(p['adhesion_a'], p['adhesion_b'], p['adhesion_c'], p['adhesion_d'])
+        low = None
+        if p['bound_adhesion_c'] > 0.0 and p['bound_adhesion_d'] > 0.0:
+            low = Adhesion(p['adhesion_a'], p['adhesion_b'], p['bound_adhesion_c'], p['bound_adhesion_d'])
+        self.bound = BoundSpec(p['bound_speed_sigmas'], p['bound_mass_tolerance'], low)
+        self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
         self.grade = p['grade']
-        self.step = p['integration_step_s']
+        self.lookahead_m = p['grade_lookahead_m']
+        self.torque_mode = p['initial_torque']
         self.output_step = p['output_step_s']
-        self.get_logger().info(f'tram type {self.tram.name} from {path}; adhesion peak '
-                               f'{self.adhesion.peak:.3f}; grade {self.grade:+.3f}')
+        self.get_logger().info(
+            f'tram type {self.tram.name} from {path}; adhesion peak {self.adhesion.peak:.3f}; '
+            f'grade from the map where it has heights, else {self.grade:+.3f}; '
+            f'initial torque {self.torque_mode}')
         self.counts: Counter[str] = Counter()
         self.last_error = ''
         self.pub = self.create_publisher(BrakingPrediction, 'braking/prediction', ros.STATE_QOS)
@@ -52,12 +86,20 @@ class BrakingNode(Node):
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_timer(1.0, self.on_diagnostics)
 
+    def grade_profile(self, state: TramState) -> GradeProfile:
+        if state.track_id in self.map.tracks and math.isfinite(state.s_m):
+            ahead = self.map.grade_ahead(state.track_id, state.s_m, state.direction or 1, self.lookahead_m)
+            if ahead is not None:
+                return GradeProfile(*ahead)
+        return GradeProfile.constant(self.grade)
+
     def on_state(self, state: TramState) -> None:
         out = BrakingPrediction()
         out.header = state.header
         out.tram_type = self.tram.name
         out.initial_speed_mps = state.speed_mps
-        out.stopping_distance_m = out.stopping_time_s = math.nan
+        out.stopping_distance_m = out.stopping_time_s = out.stopping_distance_upper_m = math.nan
+        out.initial_torque_nm = out.grade_ahead = math.nan
         if not state.valid:
             out.valid = False
             out.status = f'state not valid: {state.status}'
@@ -65,9 +107,18 @@ class BrakingNode(Node):
             self.pub.publish(out)
             return
         try:
-            # The estimate can dip slightly below 0 at standstill: that is a stopped tram.
-            v0 = max(state.speed_mps, 0.0) if state.speed_mps > -0.5 else state.speed_mps
-            traj = predict_braking(v0, self.tram, self.adhesion, self.grade, dt=self.step)
+            # The estimate dips slightly below 0 at standstill: that is a stopped tram.
+            v0 = 0.0 if -0.5 < state.speed_mps < 0.0 else state.speed_mps
+            profile = self.grade_profile(state)
+            torque0 = 0.0
+            if self.torque_mode == 'from_acceleration' and math.isfinite(state.acceleration_mps2):
+                torque0 = torque_from_motion(max(v0, 0.0), state.acceleration_mps2, self.tram,
+                                             profile.grades[0])
+            traj = predict_braking(v0, self.tram, self.adhesion, profile, torque0,
+                                   sample_dt=self.output_step)
+            speed_std = math.sqrt(max(state.covariance[4], 0.0)) if math.isfinite(state.covariance[4]) else 0.0
+            upper = upper_stopping_distance(v0, speed_std, self.tram, self.adhesion, profile, torque0,
+                                            self.bound)
         except BrakingError as exc:
             out.valid = False
             out.status = str(exc)
@@ -76,11 +127,13 @@ class BrakingNode(Node):
             self.get_logger().warning(f'no prediction: {exc}', throttle_duration_sec=1.0)
             self.pub.publish(out)
             return
-        coarse = resample(traj, self.output_step)
         out.trajectory = [TrajectoryPoint(t_s=float(t), s_m=float(s), speed_mps=float(v))
-                          for t, s, v in zip(coarse.t, coarse.s, coarse.v, strict=False)]
+                          for t, s, v in zip(traj.t, traj.s, traj.v, strict=True)]
         out.stopping_distance_m = traj.stopping_distance_m
         out.stopping_time_s = traj.stopping_time_s
+        out.stopping_distance_upper_m = upper
+        out.initial_torque_nm = torque0
+        out.grade_ahead = profile.grades[0]
         out.valid = True
         self.counts['predictions'] += 1
         self.pub.publish(out)

@@ -59,3 +59,43 @@ def test_bad_tram_type_file_stops_the_node_with_the_field_named(tmp_path):
     with ros_context() as ctx:
         with pytest.raises(BrakingError, match='missing field'):
             BrakingNode(context=ctx, parameter_overrides=[Parameter('tram_type_file', value=str(bad))])
+
+
+def test_grade_from_map_heights_upper_bound_and_torque_from_acceleration(tmp_path):
+    import json
+
+    from rcas_common.track_map import TrackMap
+
+    # a 1 km track falling 40 m: a 4 % down-grade in the direction of increasing s
+    coords = [[18.0 + 0.0014 * i, 49.0, 240.0 - 4.0 * i] for i in range(11)]
+    path = tmp_path / 'hill.geojson'
+    path.write_text(json.dumps({'type': 'FeatureCollection', 'features': [
+        {'type': 'Feature', 'id': 'hill', 'geometry': {'type': 'LineString', 'coordinates': coords}}]}))
+    grade = -40.0 / TrackMap.from_geojson_file(path).tracks['hill'].length_m
+    with ros_context() as ctx:
+        node = BrakingNode(context=ctx, namespace='/t_brk2', parameter_overrides=[
+            Parameter('map_file', value=str(path)), Parameter('initial_torque', value='from_acceleration')])
+        probe = Node('probe', context=ctx)
+        out = []
+        probe.create_subscription(BrakingPrediction, '/t_brk2/braking/prediction', out.append, ros.STATE_QOS)
+        pub = probe.create_publisher(TramState, '/t_brk2/state', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for i, (direction, accel) in enumerate([(1, 0.0), (-1, 0.0), (1, 1.0)]):
+            st = state(10.0 + i, 50 / 3.6)
+            st.track_id, st.s_m, st.direction, st.acceleration_mps2 = 'hill', 300.0, direction, accel
+            st.covariance = [1.0, 0, 0, 0, 0.09, 0, 0, 0, 0.01]
+            pub.publish(st)
+        assert spin_until(ex, lambda: len(out) == 3)
+        down, up, pushing = out
+        assert down.grade_ahead == pytest.approx(grade, rel=1e-3)
+        assert up.grade_ahead == pytest.approx(-grade, rel=1e-3)
+        assert down.stopping_distance_m > up.stopping_distance_m + 10.0
+        assert down.stopping_distance_upper_m > down.stopping_distance_m * 1.05
+        assert down.initial_torque_nm < 0.0  # holding 50 km/h on a 4 % down-grade takes braking torque
+        assert pushing.initial_torque_nm > down.initial_torque_nm
+        assert pushing.stopping_distance_m > down.stopping_distance_m
+        node.destroy_node()
+        probe.destroy_node()

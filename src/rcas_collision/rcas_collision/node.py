@@ -25,19 +25,22 @@ class CollisionNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('collision', **kwargs)
         p = ros.declare_parameters(self, {
-            'map_file': ('', ros.text_param('Track map GeoJSON (empty: the bundled depot track)')),
+            'map_file': ('', ros.plain_param('Track map GeoJSON (empty: the bundled depot track)')),
             'reaction_time_s': (1.0, ros.float_param('t_r, driver reaction time', 0.1, 5.0)),
             'safety_margin_m': (0.0, ros.float_param('d_s, safety margin', 0.0, 100.0)),
             'caution_time_s': (2.0, ros.float_param('CAUTION below this margin in s of travel', 0.1, 30.0)),
             'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
             'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost', 0.5, 60.0)),
             'lookahead_s': (0.1, ros.float_param('Decision period looked ahead (0: eq. 3 exactly)', 0.0, 2.0)),
+            'use_upper_bound': (False, ros.plain_param(
+                "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
             'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
         })
         self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
         self.config = DecisionConfig(p['reaction_time_s'], p['safety_margin_m'], p['caution_time_s'],
                                      p['max_lateral_m'], p['cam_timeout_s'], p['lookahead_s'])
         self.denm_validity_s = p['denm_validity_s']
+        self.use_upper_bound = bool(p['use_upper_bound'])
         self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
         self.pending: OrderedDict[tuple[int, int], BrakingPrediction] = OrderedDict()
         self.others: dict[int, Other] = {}
@@ -84,8 +87,8 @@ class CollisionNode(Node):
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
                   state.direction or 1, state.valid, state.status)
-        d = decide(own, pred.stopping_distance_m, pred.valid, list(self.others.values()),
-                   self.map, self.config)
+        d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
+        d = decide(own, d_br, pred.valid, list(self.others.values()), self.map, self.config)
         self.last = d
         self.counts['decisions'] += 1
         if not d.judged:

@@ -61,7 +61,8 @@ def int_param(description: str, low: int, high: int) -> ParameterDescriptor:
         IntegerRange(from_value=int(low), to_value=int(high), step=1)])
 
 
-def text_param(description: str) -> ParameterDescriptor:
+def plain_param(description: str) -> ParameterDescriptor:
+    """A described parameter without a numeric range (text, bool)."""
     return ParameterDescriptor(description=description)
 
 

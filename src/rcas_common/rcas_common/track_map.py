@@ -261,6 +261,37 @@ class TrackMap:
             alt = float(np.interp(min(max(s_m, 0.0), t.length_m), t.s, t.altitude))
         return TrackPoint(lat, lon, heading, alt)
 
+    def grade_ahead(self, track_id: str, s_m: float, direction: int,
+                    length_m: float) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """Grade (rise over run, + uphill in the driving direction) over length_m ahead of s.
+
+        Returns:
+            (starts, grades): distance ahead where each constant-grade piece
+            starts (the first is 0) and its grade; None where the map has no heights.
+        """
+        t = self._track(track_id)
+        if t.altitude is None:
+            return None
+        seg_len = np.diff(t.s)
+        seg_grade = np.diff(t.altitude) / seg_len
+        if direction < 0:
+            # Driving towards decreasing s: walk the vertices backwards.
+            starts_s, grades = t.s[::-1][:-1], -seg_grade[::-1]
+            ahead = (s_m - starts_s)
+        else:
+            starts_s, grades = t.s[:-1], seg_grade
+            ahead = starts_s - s_m
+        # In driving order `ahead` increases; the piece containing s starts at 0 ahead.
+        current = min(max(int(np.count_nonzero(ahead <= 0.0)) - 1, 0), len(grades) - 1)
+        out_s, out_g = [0.0], [float(grades[current])]
+        for a, g in zip(ahead[current + 1:], grades[current + 1:], strict=True):
+            if a > length_m:
+                break
+            if g != out_g[-1]:
+                out_s.append(float(a))
+                out_g.append(float(g))
+        return tuple(out_s), tuple(out_g)
+
     def _track(self, track_id: str) -> Track:
         try:
             return self.tracks[track_id]

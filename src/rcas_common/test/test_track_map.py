@@ -99,3 +99,17 @@ def test_duplicate_vertices_dropped_and_counted():
 def test_heading_difference():
     assert heading_difference_deg(350.0, 10.0) == pytest.approx(20.0)
     assert heading_difference_deg(0.0, 180.0) == pytest.approx(180.0)
+
+
+def test_grade_ahead_in_either_direction():
+    m = TrackMap.from_geojson(collection(line([[18.0, 49.0, 200.0], [18.001, 49.0, 202.0],
+                                               [18.002, 49.0, 202.0], [18.003, 49.0, 198.0]])))
+    seg = m.tracks['t1'].s
+    starts, grades = m.grade_ahead('t1', 10.0, 1, 1000.0)
+    assert starts == pytest.approx((0.0, seg[1] - 10.0, seg[2] - 10.0))
+    assert grades == pytest.approx((2.0 / seg[1], 0.0, -4.0 / (seg[3] - seg[2])))
+    starts, grades = m.grade_ahead('t1', seg[3] - 5.0, -1, 1000.0)  # driving back: signs flip
+    assert grades[0] == pytest.approx(4.0 / (seg[3] - seg[2])) and grades[-1] == pytest.approx(-2.0 / seg[1])
+    assert m.grade_ahead('t1', 10.0, 1, 20.0) == ((0.0,), (pytest.approx(2.0 / seg[1]),))
+    flat = TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.001, 49.0]])))
+    assert flat.grade_ahead('t1', 1.0, 1, 100.0) is None

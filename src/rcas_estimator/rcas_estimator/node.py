@@ -51,8 +51,8 @@ class EstimatorNode(Node):
 
     def _declare(self) -> dict:
         d = {
-            'map_file': ('', ros.text_param('Track map GeoJSON (empty: the bundled depot track)')),
-            'track_id': ('', ros.text_param('Track to estimate on (empty: nearest to the first fix)')),
+            'map_file': ('', ros.plain_param('Track map GeoJSON (empty: the bundled depot track)')),
+            'track_id': ('', ros.plain_param('Track to estimate on (empty: nearest to the first fix)')),
             'station_id': (1, ros.int_param('ETSI station id of this tram', 0, 4294967295)),
             'rate_hz': (10.0, ros.float_param('Estimate publication rate', 1.0, 100.0)),
             'q': (1.0, ros.float_param('Model covariance q (Table I)', 1e-6, 1e3)),
