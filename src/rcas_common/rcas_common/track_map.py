@@ -80,14 +80,51 @@ class TrackPoint:
 class MapReport:
     """What loading found."""
 
-    tracks: int
+    ways: int
+    tracks: int  # after splitting ways that end inside another
     length_km: float
     crs: str
     dropped_duplicate_vertices: int
+    junctions: int = 0      # nodes where three or more track ends meet (switch candidates)
+    switches: int = 0       # junctions with a diverging move (a toe with two legs)
+    crossings: int = 0      # four ends passable straight through only
+    dead_ends: int = 0      # track ends that meet no other track
+    blocked_ends: int = 0   # ends that meet others but allow no smooth move (kinks, bad joins)
+    split_ways: int = 0     # ways split where another way ends inside them
 
     def __str__(self) -> str:
-        return (f'{self.tracks} tracks, {self.length_km:.3f} km, CRS {self.crs}, '
+        return (f'{self.ways} ways ({self.tracks} tracks after {self.split_ways} splits), '
+                f'{self.length_km:.1f} km, {self.junctions} junctions of 3+ ends '
+                f'({self.switches} with a diverging move, {self.crossings} crossings), '
+                f'{self.dead_ends} dead ends, {self.blocked_ends} blocked ends, CRS {self.crs}, '
                 f'{self.dropped_duplicate_vertices} duplicate vertices dropped')
+
+
+@dataclass(frozen=True)
+class End:
+    """One end of a track at a node: which=0 the start (s = 0), which=1 the end."""
+
+    track_id: str
+    which: int
+
+    @property
+    def leaving_direction(self) -> int:
+        """Direction along the track when leaving the node through this end."""
+        return 1 if self.which == 0 else -1
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A stretch of one track driven in one direction; s runs from s_from to s_to."""
+
+    track_id: str
+    direction: int
+    s_from: float
+    s_to: float
+
+    @property
+    def length_m(self) -> float:
+        return abs(self.s_to - self.s_from)
 
 
 def default_map_path(name: str = 'depot_straight.geojson') -> Path:
@@ -107,24 +144,55 @@ class TrackMap:
     Build it with :meth:`from_geojson_file` or :meth:`from_geojson`.
     """
 
-    def __init__(self, tracks: dict[str, Track], crs: CRS, dropped: int = 0) -> None:
+    def __init__(self, tracks: dict[str, Track], crs: CRS, dropped: int = 0,
+                 join_tolerance_m: float = 1.0, smooth_angle_deg: float = 150.0,
+                 tangent_m: float = 8.0, routes: dict[str, tuple[str, ...]] | None = None) -> None:
+        """Build the map and its graph.
+
+        Args:
+            tracks: The ways, projected.
+            crs: Their metric CRS.
+            dropped: Duplicate vertices dropped while loading (reported).
+            join_tolerance_m: Track ends closer than this meet at one node; an end
+                this close to another track's interior splits that track there.
+            smooth_angle_deg: A move between two ends at a node is allowed only if
+                their outgoing tangents are at least this far apart (the track
+                continues smoothly); never between a switch's two legs.
+            tangent_m: Length over which an end's tangent is taken.
+            routes: Route names per way id (OSM @relations refs), for scenarios.
+        """
         if not tracks:
             raise TrackMapError('the map has no tracks')
-        self.tracks = tracks
         self.crs = crs
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
-        self.report = MapReport(
-            tracks=len(tracks),
-            length_km=sum(t.length_m for t in tracks.values()) / 1000.0,
-            crs=f'{crs.name} (EPSG:{crs.to_epsg()})',
-            dropped_duplicate_vertices=dropped,
-        )
-        # Segment arrays of all tracks for a vectorised nearest-segment search.
-        starts, ends, s0, owner = [], [], [], []
+        self.join_tolerance_m = join_tolerance_m
+        ways = len(tracks)
+        tracks, splits = _split_at_t_junctions(tracks, join_tolerance_m)
+        self.tracks = tracks
+        self.routes = {tid: (routes or {}).get(tid.split('/')[0], ()) for tid in tracks}
         self._ids = list(tracks)
+        self._build_segments()
+        self.nodes, self.node_of = _cluster_ends(tracks, join_tolerance_m)
+        self.moves = _allowed_moves(tracks, self.nodes, smooth_angle_deg, tangent_m)
+        junctions = [n for n in self.nodes if len(n) >= 3]
+        switches = sum(1 for n in junctions if any(len(self.moves[e]) >= 2 for e in n))
+        crossings = sum(1 for n in junctions if len(n) == 4 and all(len(self.moves[e]) == 1 for e in n))
+        dead = sum(1 for n in self.nodes if len(n) == 1)
+        blocked = sum(1 for n in self.nodes if len(n) > 1 for e in n if not self.moves[e])
+        self.report = MapReport(
+            ways=ways, tracks=len(tracks),
+            length_km=sum(t.length_m for t in tracks.values()) / 1000.0,
+            crs=f'{crs.name} (EPSG:{crs.to_epsg()})', dropped_duplicate_vertices=dropped,
+            junctions=len(junctions), switches=switches, crossings=crossings, dead_ends=dead,
+            blocked_ends=blocked, split_ways=splits)
+
+    def _build_segments(self) -> None:
+        from scipy.spatial import cKDTree
+
+        starts, ends, s0, owner = [], [], [], []
         for k, tid in enumerate(self._ids):
-            t = tracks[tid]
+            t = self.tracks[tid]
             starts.append(t.xy[:-1])
             ends.append(t.xy[1:])
             s0.append(t.s[:-1])
@@ -134,11 +202,22 @@ class TrackMap:
         self._len2 = np.einsum('ij,ij->i', self._d, self._d)
         self._s0 = np.concatenate(s0)
         self._owner = np.concatenate(owner)
+        self._k = {tid: k for k, tid in enumerate(self._ids)}
+        self._seg_first = np.concatenate([[0], np.cumsum([len(self.tracks[i].xy) - 1 for i in self._ids])])
+        # Spatial index: points every <= 5 m along every segment, each naming its segment.
+        seg_len = np.sqrt(self._len2)
+        n = np.maximum(np.ceil(seg_len / 5.0).astype(int), 1)
+        seg_of = np.repeat(np.arange(len(seg_len)), n + 1)
+        frac = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
+        pts = self._a[seg_of] + frac[:, None] * self._d[seg_of]
+        self._index = cKDTree(pts)
+        self._index_seg = seg_of
+        self._index_spacing = 2.5  # max distance from any track point to an index point
 
     # -- loading ---------------------------------------------------------------
 
     @classmethod
-    def from_geojson_file(cls, path: str | Path) -> TrackMap:
+    def from_geojson_file(cls, path: str | Path, **options: Any) -> TrackMap:
         path = Path(path)
         try:
             data = json.loads(path.read_text(encoding='utf-8'))
@@ -146,14 +225,15 @@ class TrackMap:
             raise TrackMapError(f'cannot read map {path}: {exc}') from exc
         except json.JSONDecodeError as exc:
             raise TrackMapError(f'map {path} is not valid JSON: {exc}') from exc
-        return cls.from_geojson(data, source=str(path))
+        return cls.from_geojson(data, source=str(path), **options)
 
     @classmethod
-    def from_geojson(cls, data: dict[str, Any], source: str = '<geojson>') -> TrackMap:
+    def from_geojson(cls, data: dict[str, Any], source: str = '<geojson>', **options: Any) -> TrackMap:
         """Load a FeatureCollection of LineStrings ([lon, lat] or [lon, lat, alt])."""
         if not isinstance(data, dict) or data.get('type') != 'FeatureCollection':
             raise TrackMapError(f'{source}: expected a GeoJSON FeatureCollection')
         raw: list[tuple[str, np.ndarray]] = []
+        routes: dict[str, tuple[str, ...]] = {}
         for index, feature in enumerate(data.get('features') or []):
             fid = str(feature.get('id', index)) if isinstance(feature, dict) else str(index)
             geometry = feature.get('geometry') if isinstance(feature, dict) else None
@@ -172,6 +252,12 @@ class TrackMap:
             if np.any(np.abs(arr[:, 0]) > 180.0) or np.any(np.abs(arr[:, 1]) > 90.0):
                 raise TrackMapError(f'{source}: feature {fid}: coordinate outside WGS84 range')
             raw.append((fid, arr))
+            refs = []
+            for rel in (feature.get('properties') or {}).get('@relations') or []:
+                ref = (rel.get('reltags') or {}).get('ref') if isinstance(rel, dict) else None
+                if ref:
+                    refs.append(str(ref))
+            routes[fid] = tuple(sorted(set(refs)))
         if not raw:
             raise TrackMapError(f'{source}: no LineString features')
         every = np.concatenate([a for _, a in raw])
@@ -188,6 +274,7 @@ class TrackMap:
             xy, alt, lonlat = xy[keep], arr[keep, 2], arr[keep, :2]
             if len(xy) < 2:
                 raise TrackMapError(f'{source}: feature {fid}: zero-length LineString')
+            _check_no_overlap(xy, f'{source}: feature {fid}')
             s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
             has_alt = bool(np.all(np.isfinite(alt)))
             if fid in tracks:
@@ -195,7 +282,7 @@ class TrackMap:
             azimuth, _, _ = _GEOD.inv(lonlat[:-1, 0], lonlat[:-1, 1], lonlat[1:, 0], lonlat[1:, 1])
             heading = np.mod(np.asarray(azimuth, dtype=float), 360.0)
             tracks[fid] = Track(fid, xy, s, alt if has_alt else None, heading)
-        return cls(tracks, crs, dropped)
+        return cls(tracks, crs, dropped, routes=routes, **options)
 
     # -- coordinates -------------------------------------------------------------
 
@@ -222,24 +309,94 @@ class TrackMap:
 
     def project_xy(self, x: float, y: float,
                    track_ids: Iterable[str] | None = None) -> Projection:
-        p = np.array([x, y])
-        rel = p - self._a
-        u = np.clip(np.einsum('ij,ij->i', rel, self._d) / self._len2, 0.0, 1.0)
-        foot = self._a + u[:, None] * self._d
-        dist2 = np.einsum('ij,ij->i', p - foot, p - foot)
-        if track_ids is not None:
-            wanted = {self._ids.index(t) for t in track_ids}
-            dist2 = np.where(np.isin(self._owner, list(wanted)), dist2, np.inf)
-        i = int(np.argmin(dist2))
-        d = self._d[i]
-        cross = d[0] * rel[i, 1] - d[1] * rel[i, 0]
-        dist = math.sqrt(float(dist2[i]))
+        """Orthogonal projection onto the nearest track (of track_ids, when given)."""
+        wanted = None if track_ids is None else {self._k[t] for t in track_ids if t in self._k}
+        for radius in (30.0, 300.0):
+            segs = self._segments_near(x, y, radius)
+            if wanted is not None:
+                segs = segs[np.isin(self._owner[segs], list(wanted))]
+            if segs.size:
+                best = self._project(x, y, segs)
+                if best.distance_m <= radius - self._index_spacing:
+                    return best
+        segs = np.arange(len(self._a))
+        if wanted is not None:
+            segs = segs[np.isin(self._owner, list(wanted))]
+        return self._project(x, y, segs)
+
+    def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
+        """The nearest point of every track within radius_m, nearest first."""
+        segs = self._segments_near(x, y, radius_m + self._index_spacing)
+        best: dict[int, Projection] = {}
+        for k in np.unique(self._owner[segs]):
+            proj = self._project(x, y, segs[self._owner[segs] == k])
+            if proj.distance_m <= radius_m:
+                best[int(k)] = proj
+        return sorted(best.values(), key=lambda p: p.distance_m)
+
+    def project_on(self, track_id: str, x: float, y: float, s_lo: float = -math.inf,
+                   s_hi: float = math.inf) -> Projection:
+        """Projection onto one track, restricted to the stretch s_lo..s_hi."""
+        t = self._track(track_id)
+        first = self._seg_first[self._k[track_id]]
+        i0 = int(np.clip(np.searchsorted(t.s, s_lo, side='right') - 1, 0, len(t.s) - 2))
+        i1 = int(np.clip(np.searchsorted(t.s, s_hi, side='left'), 1, len(t.s) - 1))
+        return self._project(x, y, np.arange(first + i0, first + i1))
+
+    def _segments_near(self, x: float, y: float, radius: float) -> np.ndarray:
+        hits = self._index.query_ball_point((x, y), radius)
+        return np.unique(self._index_seg[hits]) if hits else np.zeros(0, dtype=int)
+
+    def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:
+        a, d, len2 = self._a[segs], self._d[segs], self._len2[segs]
+        rel = np.array([x, y]) - a
+        u = np.clip(np.einsum('ij,ij->i', rel, d) / len2, 0.0, 1.0)
+        off = rel - u[:, None] * d
+        dist2 = np.einsum('ij,ij->i', off, off)
+        j = int(np.argmin(dist2))
+        i = int(segs[j])
+        cross = d[j, 0] * rel[j, 1] - d[j, 1] * rel[j, 0]
+        dist = math.sqrt(float(dist2[j]))
         return Projection(
             track_id=self._ids[int(self._owner[i])],
-            s_m=float(self._s0[i] + u[i] * math.sqrt(self._len2[i])),
+            s_m=float(self._s0[i] + u[j] * math.sqrt(self._len2[i])),
             lateral_m=math.copysign(dist, cross) if dist > 0.0 else 0.0,
             distance_m=dist,
         )
+
+    # -- graph -------------------------------------------------------------------
+
+    def successors(self, track_id: str, direction: int) -> list[tuple[str, int]]:
+        """Where a tram driving along track_id in direction can go at the track's end."""
+        return [(e.track_id, e.leaving_direction) for e in self.moves[End(track_id, 1 if direction > 0 else 0)]]
+
+    def predecessors(self, track_id: str, direction: int) -> list[tuple[str, int]]:
+        """The tracks (and directions) from which a tram arrives onto track_id driving in direction."""
+        return [(t, -d) for t, d in self.successors(track_id, -direction)]
+
+    def paths_ahead(self, track_id: str, s_m: float, direction: int, length_m: float,
+                    max_paths: int = 64) -> list[list[Leg]]:
+        """Every path of length_m ahead of a position (shorter where a track ends)."""
+        t = self._track(track_id)
+        end_s = t.length_m if direction > 0 else 0.0
+        first = Leg(track_id, direction, s_m, end_s if abs(end_s - s_m) < length_m
+                    else s_m + direction * length_m)
+        out: list[list[Leg]] = []
+        stack = [([first], length_m - first.length_m)]
+        while stack and len(out) < max_paths:
+            path, left = stack.pop()
+            last = path[-1]
+            nexts = self.successors(last.track_id, last.direction) if left > 1e-9 else []
+            nexts = [n for n in nexts if all(leg.track_id != n[0] for leg in path)]  # no loops
+            if not nexts:
+                out.append(path)
+                continue
+            for tid, d in nexts:
+                nt = self.tracks[tid]
+                s0 = 0.0 if d > 0 else nt.length_m
+                s1 = s0 + d * min(left, nt.length_m)
+                stack.append((path + [Leg(tid, d, s0, s1)], left - abs(s1 - s0)))
+        return out
 
     def xy_at(self, track_id: str, s_m: float) -> tuple[float, float, int]:
         """Projected (x, y) at s and the segment index; s is clamped to the track."""
@@ -302,3 +459,118 @@ class TrackMap:
 def heading_difference_deg(a: float, b: float) -> float:
     """Smallest absolute angle between two headings, in [0, 180]."""
     return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def _check_no_overlap(xy: np.ndarray, name: str) -> None:
+    """Reject a way that doubles back on itself (a turn of more than 170 degrees)."""
+    d = np.diff(xy, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])
+    cos = np.einsum('ij,ij->i', d[:-1], d[1:]) / (n[:-1] * n[1:])
+    bad = np.nonzero(cos < math.cos(math.radians(170.0)))[0]
+    if bad.size:
+        raise TrackMapError(f'{name}: self-overlapping way (it doubles back at vertex {int(bad[0]) + 1})')
+
+
+def _sub_track(t: Track, tid: str, s_lo: float, s_hi: float) -> Track:
+    """The part of a track between s_lo and s_hi, with new end vertices interpolated."""
+    inner = (t.s > s_lo + 1e-6) & (t.s < s_hi - 1e-6)
+    s_new = np.concatenate([[s_lo], t.s[inner], [s_hi]])
+    xy = np.column_stack([np.interp(s_new, t.s, t.xy[:, 0]), np.interp(s_new, t.s, t.xy[:, 1])])
+    alt = None if t.altitude is None else np.interp(s_new, t.s, t.altitude)
+    idx = np.clip(np.searchsorted(t.s, s_new[:-1], side='right') - 1, 0, len(t.heading) - 1)
+    return Track(tid, xy, s_new - s_lo, alt, t.heading[idx])
+
+
+def _split_at_t_junctions(tracks: dict[str, Track], tol: float) -> tuple[dict[str, Track], int]:
+    """Split every way inside which another way's end lies (an unsplit OSM way)."""
+    from scipy.spatial import cKDTree
+
+    ids = list(tracks)
+    seg_a = np.concatenate([tracks[i].xy[:-1] for i in ids])
+    seg_d = np.concatenate([np.diff(tracks[i].xy, axis=0) for i in ids])
+    seg_owner = np.concatenate([np.full(len(tracks[i].xy) - 1, k) for k, i in enumerate(ids)])
+    seg_s0 = np.concatenate([tracks[i].s[:-1] for i in ids])
+    seg_len = np.hypot(seg_d[:, 0], seg_d[:, 1])
+    n = np.maximum(np.ceil(seg_len / 5.0).astype(int), 1)
+    seg_of = np.repeat(np.arange(len(seg_len)), n + 1)
+    frac = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
+    tree = cKDTree(seg_a[seg_of] + frac[:, None] * seg_d[seg_of])
+    cuts: dict[str, list[float]] = {}
+    for k, tid in enumerate(ids):
+        t = tracks[tid]
+        for end in (t.xy[0], t.xy[-1]):
+            hits = tree.query_ball_point(end, tol + 2.5)
+            segs = np.unique(seg_of[hits]) if hits else np.zeros(0, dtype=int)
+            segs = segs[seg_owner[segs] != k]
+            for j in segs:
+                rel = end - seg_a[j]
+                u = min(max(float(rel @ seg_d[j]) / (seg_len[j] ** 2), 0.0), 1.0)
+                if np.hypot(*(rel - u * seg_d[j])) > tol:
+                    continue
+                oid = ids[int(seg_owner[j])]
+                s = float(seg_s0[j] + u * seg_len[j])
+                if tol < s < tracks[oid].length_m - tol:
+                    cuts.setdefault(oid, []).append(s)
+    out: dict[str, Track] = {}
+    for tid, t in tracks.items():
+        if tid not in cuts:
+            out[tid] = t
+            continue
+        edges = [0.0] + sorted(set(round(c, 3) for c in cuts[tid])) + [t.length_m]
+        for n_, (lo, hi) in enumerate(zip(edges, edges[1:]), start=1):
+            out[f'{tid}/{n_}'] = _sub_track(t, f'{tid}/{n_}', lo, hi)
+    return out, len(cuts)
+
+
+def _cluster_ends(tracks: dict[str, Track], tol: float) -> tuple[list[list[End]], dict[End, int]]:
+    """Group track ends lying within tol of each other into nodes."""
+    from scipy.spatial import cKDTree
+
+    ends = [End(tid, w) for tid in tracks for w in (0, 1)]
+    pts = np.array([tracks[e.track_id].xy[0 if e.which == 0 else -1] for e in ends])
+    parent = list(range(len(ends)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in cKDTree(pts).query_pairs(tol):
+        parent[root(i)] = root(j)
+    groups: dict[int, list[End]] = {}
+    for i, e in enumerate(ends):
+        groups.setdefault(root(i), []).append(e)
+    nodes = list(groups.values())
+    node_of = {e: n for n, group in enumerate(nodes) for e in group}
+    return nodes, node_of
+
+
+def _tangent(t: Track, which: int, length: float) -> np.ndarray:
+    """Unit direction leaving the node into the track, over its first `length` metres."""
+    s = min(length, t.length_m)
+    if which == 0:
+        a, b = t.xy[0], np.array([np.interp(s, t.s, t.xy[:, 0]), np.interp(s, t.s, t.xy[:, 1])])
+    else:
+        a = t.xy[-1]
+        b = np.array([np.interp(t.length_m - s, t.s, t.xy[:, 0]), np.interp(t.length_m - s, t.s, t.xy[:, 1])])
+    d = b - a
+    return d / np.hypot(*d)
+
+
+def _allowed_moves(tracks: dict[str, Track], nodes: list[list[End]], smooth_angle_deg: float,
+                   tangent_m: float) -> dict[End, list[End]]:
+    """For each end (arriving at its node), the ends one may leave through.
+
+    A move is allowed only where the track continues smoothly: the two ends
+    leave the node in nearly opposite directions. So a switch's toe leads to
+    both legs and each leg to the toe, never leg to leg; a diamond crossing is
+    passable straight through only.
+    """
+    limit = math.cos(math.radians(smooth_angle_deg))
+    moves: dict[End, list[End]] = {}
+    for group in nodes:
+        tangents = {e: _tangent(tracks[e.track_id], e.which, tangent_m) for e in group}
+        for a in group:
+            moves[a] = [b for b in group if b != a and float(tangents[a] @ tangents[b]) <= limit]
+    return moves
