@@ -119,7 +119,9 @@ def test_bad_input_in_a_bag_is_rejected_counted_and_the_warning_still_comes(bags
     o = read_decoded(tmp_path / 'dirty_out')
     diag = [s for d in o['/diagnostics'] for s in d.status if s.name == f'{NS}/estimator: estimate']
     last = {kv.key: kv.value for kv in diag[-1].values}
-    assert int(last['rejected total']) == injected
+    checks = sum(int(v) for k, v in last.items()
+                 if k.startswith('rejected ') and 'chi-square' not in k and k != 'rejected total')
+    assert checks == injected  # every injected bad message, by its reason
     assert int(last['rejected gnss: NaN position']) > 0
     assert int(last['rejected speed: negative speed']) > 0
     warned = [w for w in o[f'{NS}/collision/warning'] if w.level == 2]

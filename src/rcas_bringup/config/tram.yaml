@@ -8,7 +8,8 @@
 /**/estimator:
   ros__parameters:
     map_file: ''                # empty: the bundled depot track
-    track_id: ''
+    track_id: depot_1           # the field tests start on this track, facing +s
+    branch_rule: multi_hypothesis   # or paper, or single_track (the paper's one-track filter)
     rate_hz: 10.0
     q: 1.0                      # Table I
     var_s: 25.0                 # sigma_1

@@ -78,6 +78,8 @@ class Estimate:
     direction: int
     valid: bool
     status: str
+    branch_probability: float = 1.0  # share of the best hypothesis (1: no competing branch)
+    hypotheses: int = 1
 
     @property
     def position_std_m(self) -> float:
@@ -97,7 +99,7 @@ class TrackEstimator:
         self.state: FilterState | None = None
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
-        self._pending: list[tuple[float, str, float]] = []
+        self._pending: list[tuple[float, str, object]] = []
         self._last_stamp: dict[str, float] = {}
         self._last_gnss_t = -math.inf
         self._latest_speed: float | None = None
@@ -115,13 +117,19 @@ class TrackEstimator:
         reason = self._check_stamp(GNSS, t)
         if reason:
             return reason
+        value = self._gnss_value(lat_deg, lon_deg)
+        if isinstance(value, str):
+            return self._reject(GNSS, value)
+        return self._accept(GNSS, t, value)
+
+    def _gnss_value(self, lat_deg: float, lon_deg: float) -> float | str:
+        """The fix as a measurement of s (the front), or why it cannot be used."""
         proj = self.map.project(lat_deg, lon_deg, [self.track_id] if self.track_id else None)
         if proj.distance_m > self.config.max_offtrack_m:
-            return self._reject(GNSS, f'fix {proj.distance_m:.0f} m off the track')
+            return f'fix {proj.distance_m:.0f} m off the track'
         if not self.track_id:
             self.track_id = proj.track_id
-        s_front = proj.s_m + self.config.direction * self.config.antenna_offset_m
-        return self._accept(GNSS, t, s_front)
+        return proj.s_m + self.config.direction * self.config.antenna_offset_m
 
     def add_speed(self, t: float, speed_mps: float) -> str | None:
         """Offer a tachograph speed (magnitude, m/s)."""
@@ -153,11 +161,14 @@ class TrackEstimator:
             return self._reject(sensor, 'invalid stamp')
         if t <= self._last_stamp.get(sensor, -math.inf):
             return self._reject(sensor, 'stamp not newer than the previous message')
-        if self.state is not None and t < self.state.t:
+        if t < self._filter_time():
             return self._reject(sensor, 'stamp older than the estimate')
         return None
 
-    def _accept(self, sensor: str, t: float, value: float) -> None:
+    def _filter_time(self) -> float:
+        return self.state.t if self.state is not None else -math.inf
+
+    def _accept(self, sensor: str, t: float, value: object) -> None:
         self._last_stamp[sensor] = t
         self._pending.append((t, sensor, value))
         self.accepted[sensor] += 1
@@ -175,30 +186,33 @@ class TrackEstimator:
         Returns:
             The number of filter steps taken.
         """
-        ready = sorted(m for m in self._pending if m[0] <= until_t)
+        ready = sorted((m for m in self._pending if m[0] <= until_t), key=lambda m: (m[0], m[1]))
         self._pending = [m for m in self._pending if m[0] > until_t]
         steps = 0
         i = 0
         while i < len(ready):
             t = ready[i][0]
-            values: dict[str, float] = {}
+            values: dict[str, object] = {}
             while i < len(ready) and ready[i][0] == t:
                 values[ready[i][1]] = ready[i][2]
                 i += 1
             if GNSS in values:
                 self._last_gnss_t = t
-            if self.state is None:
-                if GNSS not in values:
-                    continue  # s is unknown until the first fix
-                v0 = values.get(SPEED, self._latest_speed or 0.0)
-                self.state = kalman.initial_state(t, values[GNSS], v0, values.get(ACCEL, 0.0),
-                                                  self.config.filter)
-                steps += 1
-                continue
-            z = Measurement(values.get(GNSS), values.get(SPEED), values.get(ACCEL))
-            self.state = kalman.step(self.state, t, z, self.config.filter)
-            steps += 1
+            steps += self._step(t, values)
         return steps
+
+    def _step(self, t: float, values: dict[str, object]) -> int:
+        """One filter step with what was measured at t; returns the steps taken (0 or 1)."""
+        if self.state is None:
+            if GNSS not in values:
+                return 0  # s is unknown until the first fix
+            v0 = values.get(SPEED, self._latest_speed or 0.0)
+            self.state = kalman.initial_state(t, values[GNSS], v0, values.get(ACCEL, 0.0),
+                                              self.config.filter)
+            return 1
+        z = Measurement(values.get(GNSS), values.get(SPEED), values.get(ACCEL))
+        self.state = kalman.step(self.state, t, z, self.config.filter)
+        return 1
 
     # -- output ------------------------------------------------------------------
 

@@ -20,7 +20,8 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
 from rcas_common.track_map import TrackMap, default_map_path
-from rcas_estimator.estimator import Estimate, EstimatorConfig, TrackEstimator
+from rcas_estimator.estimator import Estimate, EstimatorConfig
+from rcas_estimator.network import BRANCH_RULES, make_estimator
 from rcas_estimator.kalman import FilterConfig
 from rcas_msgs.msg import TramState
 
@@ -37,7 +38,7 @@ class EstimatorNode(Node):
             antenna_offset_m=p['antenna_offset_m'], max_offtrack_m=p['max_offtrack_m'],
             max_position_std_m=p['max_position_std_m'], gnss_timeout_s=p['gnss_timeout_s'],
             max_speed_mps=p['max_speed_mps'])
-        self.core = TrackEstimator(track_map, config)
+        self.core = make_estimator(track_map, config, p['branch_rule'])
         self.station_id = p['station_id']
         self.frame_id = track_map.report.crs
         self.published = 0
@@ -59,7 +60,10 @@ class EstimatorNode(Node):
             'var_s': (25.0, ros.float_param('sigma_1: GNSS track position variance, m^2', 1e-4, 1e4)),
             'var_v': (0.25, ros.float_param('sigma_2: tachograph speed variance, (m/s)^2', 1e-6, 1e2)),
             'var_a': (0.1, ros.float_param('sigma_3: IMU acceleration variance, (m/s^2)^2', 1e-6, 1e2)),
-            'driving_direction': (1, ros.int_param('+1: towards increasing s, -1: decreasing', -1, 1)),
+            'driving_direction': (1, ros.int_param(
+                'With track_id: +1 towards increasing s, -1 decreasing (without: found from the motion)', -1, 1)),
+            'branch_rule': ('multi_hypothesis', ros.plain_param(
+                f'Track and branch choice: one of {("single_track",) + BRANCH_RULES}')),
             'antenna_offset_m': (0.0, ros.float_param('GNSS antenna distance behind the front, m', 0.0, 60.0)),
             'max_offtrack_m': (25.0, ros.float_param('Reject fixes farther from the track, m', 1.0, 500.0)),
             'max_position_std_m': (10.0, ros.float_param('Estimate invalid above this s std, m', 0.1, 1000.0)),
@@ -69,6 +73,9 @@ class EstimatorNode(Node):
         out = ros.declare_parameters(self, d)
         if out['driving_direction'] == 0:
             raise ValueError('driving_direction must be +1 or -1')
+        if out['branch_rule'] not in ('single_track',) + BRANCH_RULES:
+            raise ValueError(f"branch_rule must be one of {('single_track',) + BRANCH_RULES}, "
+                             f"got {out['branch_rule']!r}")
         return out
 
     # -- inputs ------------------------------------------------------------------
@@ -111,6 +118,7 @@ class EstimatorNode(Node):
             msg.latitude_deg = msg.longitude_deg = msg.heading_deg = math.nan
             msg.covariance = [math.nan] * 9
             msg.direction = self.core.config.direction
+            msg.branch_probability = 0.0
             msg.valid = False
             msg.status = 'no GNSS fix yet'
             return msg
@@ -121,6 +129,8 @@ class EstimatorNode(Node):
         msg.latitude_deg, msg.longitude_deg, msg.heading_deg = (
             est.latitude_deg, est.longitude_deg, est.heading_deg)
         msg.direction = est.direction
+        msg.branch_probability = est.branch_probability
+        msg.hypotheses = est.hypotheses
         msg.valid = est.valid
         msg.status = est.status
         return msg
@@ -138,6 +148,10 @@ class EstimatorNode(Node):
         values = {f'accepted {k}': v for k, v in sorted(self.core.accepted.items())}
         values.update({f'rejected {k}': v for k, v in sorted(self.core.rejected.items())})
         values['rejected total'] = sum(self.core.rejected.values())
+        values.update(getattr(self.core, 'counters', {}))
+        if est is not None:
+            values['branch probability'] = f'{est.branch_probability:.3f}'
+            values['hypotheses'] = est.hypotheses
         values['states published'] = self.published
         self.diag_pub.publish(ros.diagnostics(now.to_msg(), f'{self.get_fully_qualified_name()}: estimate',
                                               self.get_namespace(), level, text, values))

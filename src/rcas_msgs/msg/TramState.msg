@@ -13,5 +13,7 @@ float64 latitude_deg             # WGS84 position of the front
 float64 longitude_deg
 float64 heading_deg              # driving direction, clockwise from north
 int8 direction                   # +1: driving towards increasing s, -1: towards decreasing s
+float64 branch_probability       # share of the best track hypothesis (1: no competing branch)
+uint8 hypotheses                 # track/branch hypotheses alive
 bool valid                       # false: do not judge from this estimate
-string status                    # why not valid (empty when valid)
+string status                    # why not valid, or what limits it (empty: nothing)
