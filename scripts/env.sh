@@ -13,3 +13,5 @@ if [ -f "$RCAS_ROOT/install/setup.bash" ]; then
 fi
 # Keep test and replay traffic on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# Third-party data lives beside the project, never inside it.
+export RCAS_SHARED_DATA="${RCAS_SHARED_DATA:-$(cd "$RCAS_ROOT/.." && pwd)/shared/data}"

@@ -16,3 +16,22 @@ def share_file(package: str, relative: str) -> Path:
     except (ImportError, LookupError, OSError, ValueError):
         pass  # not installed or no ament index in this environment: the source tree
     return Path(__file__).resolve().parents[2] / package / relative
+
+
+def shared_data_dir() -> Path:
+    """The third-party data kept beside the project (``../shared/data``), never inside it.
+
+    RCAS_SHARED_DATA names it (scripts/env.sh sets it); otherwise it is looked
+    for beside the working directory.
+    """
+    import os
+
+    env = os.environ.get('RCAS_SHARED_DATA')
+    if env:
+        return Path(env)
+    return Path.cwd().resolve().parent / 'shared' / 'data'
+
+
+def ostrava_map_path() -> Path:
+    """The Ostrava tram network from OpenStreetMap (ODbL), if it is there."""
+    return shared_data_dir() / 'osm-ostrava-tram' / 'cz-ostrava-tram.geojson'

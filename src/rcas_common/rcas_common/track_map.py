@@ -170,7 +170,7 @@ class TrackMap:
         ways = len(tracks)
         tracks, splits = _split_at_t_junctions(tracks, join_tolerance_m)
         self.tracks = tracks
-        self.routes = {tid: (routes or {}).get(tid.split('/')[0], ()) for tid in tracks}
+        self.routes = {tid: (routes or {}).get(tid.split('#')[0], ()) for tid in tracks}
         self._ids = list(tracks)
         self._build_segments()
         self.nodes, self.node_of = _cluster_ends(tracks, join_tolerance_m)
@@ -324,6 +324,11 @@ class TrackMap:
             segs = segs[np.isin(self._owner, list(wanted))]
         return self._project(x, y, segs)
 
+    def distance_to_nearest(self, x: float, y: float) -> float:
+        """Distance to the nearest track, within the index spacing (2.5 m) and fast."""
+        d, _ = self._index.query((x, y))
+        return float(d)
+
     def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
         """The nearest point of every track within radius_m, nearest first."""
         segs = self._segments_near(x, y, radius_m + self._index_spacing)
@@ -338,10 +343,11 @@ class TrackMap:
                    s_hi: float = math.inf) -> Projection:
         """Projection onto one track, restricted to the stretch s_lo..s_hi."""
         t = self._track(track_id)
-        first = self._seg_first[self._k[track_id]]
-        i0 = int(np.clip(np.searchsorted(t.s, s_lo, side='right') - 1, 0, len(t.s) - 2))
-        i1 = int(np.clip(np.searchsorted(t.s, s_hi, side='left'), 1, len(t.s) - 1))
-        return self._project(x, y, np.arange(first + i0, first + i1))
+        first = int(self._seg_first[self._k[track_id]])
+        n = len(t.s)
+        i0 = min(max(int(t.s.searchsorted(s_lo, side='right')) - 1, 0), n - 2)
+        i1 = min(max(int(t.s.searchsorted(s_hi, side='left')), 1), n - 1)
+        return self._project(x, y, np.arange(first + i0, first + max(i1, i0 + 1)))
 
     def _segments_near(self, x: float, y: float, radius: float) -> np.ndarray:
         hits = self._index.query_ball_point((x, y), radius)
@@ -350,7 +356,7 @@ class TrackMap:
     def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:
         a, d, len2 = self._a[segs], self._d[segs], self._len2[segs]
         rel = np.array([x, y]) - a
-        u = np.clip(np.einsum('ij,ij->i', rel, d) / len2, 0.0, 1.0)
+        u = (np.einsum('ij,ij->i', rel, d) / len2).clip(0.0, 1.0)
         off = rel - u[:, None] * d
         dist2 = np.einsum('ij,ij->i', off, off)
         j = int(np.argmin(dist2))
@@ -402,10 +408,11 @@ class TrackMap:
         """Projected (x, y) at s and the segment index; s is clamped to the track."""
         t = self._track(track_id)
         s = min(max(s_m, 0.0), t.length_m)
-        i = int(np.clip(np.searchsorted(t.s, s, side='right') - 1, 0, len(t.s) - 2))
-        u = (s - t.s[i]) / (t.s[i + 1] - t.s[i])
-        x, y = t.xy[i] + u * (t.xy[i + 1] - t.xy[i])
-        return float(x), float(y), i
+        i = min(max(int(t.s.searchsorted(s, side='right')) - 1, 0), len(t.s) - 2)
+        s0, s1 = t.s[i], t.s[i + 1]
+        u = (s - s0) / (s1 - s0)
+        (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
+        return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
 
     def point_at(self, track_id: str, s_m: float) -> TrackPoint:
         """WGS84 position, heading and altitude at s along a track."""
@@ -518,7 +525,7 @@ def _split_at_t_junctions(tracks: dict[str, Track], tol: float) -> tuple[dict[st
             continue
         edges = [0.0] + sorted(set(round(c, 3) for c in cuts[tid])) + [t.length_m]
         for n_, (lo, hi) in enumerate(zip(edges, edges[1:]), start=1):
-            out[f'{tid}/{n_}'] = _sub_track(t, f'{tid}/{n_}', lo, hi)
+            out[f'{tid}#{n_}'] = _sub_track(t, f'{tid}#{n_}', lo, hi)
     return out, len(cuts)
 
 

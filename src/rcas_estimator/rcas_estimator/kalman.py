@@ -135,6 +135,18 @@ def update(state: FilterState, z: Measurement, config: FilterConfig) -> FilterSt
     return FilterState(state.t, state.x + K @ y, 0.5 * (P + P.T))
 
 
+def update_scalar(state: FilterState, index: int, z: float, var: float) -> FilterState:
+    """The update with one measurement of state component `index` (H a unit row).
+
+    The same arithmetic as :func:`update` with one row of H, without the
+    general matrix machinery: the hot path of the network estimator.
+    """
+    P = state.P
+    col = P[:, index]
+    K = col / (col[index] + var)
+    return FilterState(state.t, state.x + K * (z - state.x[index]), P - np.outer(K, col))
+
+
 def step(state: FilterState, t: float, z: Measurement, config: FilterConfig) -> FilterState:
     """One filter step: predict to t, then update with what was measured at t."""
     return update(predict(state, t, config), z, config)

@@ -110,7 +110,7 @@ class NetworkEstimator(TrackEstimator):
 
     def _gnss_value(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
         x, y = self.map.to_xy(lat_deg, lon_deg)
-        if not self.map.nearby(x, y, self.config.max_offtrack_m):
+        if self.map.distance_to_nearest(x, y) > self.config.max_offtrack_m:
             return f'fix more than {self.config.max_offtrack_m:.0f} m off every track'
         return (x, y)
 
@@ -245,7 +245,7 @@ class NetworkEstimator(TrackEstimator):
                     top_rejected = True
                 continue
             h.gnss_misses = 0
-            h.state = kalman.update(h.state, kalman.Measurement(s=d_meas), cfg)
+            h.state = kalman.update_scalar(h.state, kalman.S, d_meas, cfg.var_s)
             if self.net.branch_rule == 'paper':
                 self._paper_check(h, x, y, proj.distance_m)
         if top_rejected:
@@ -280,28 +280,29 @@ class NetworkEstimator(TrackEstimator):
                 if h is top:
                     self.rejected[f'{sensor}: innovation beyond the chi-square gate'] += 1
                 continue
-            meas = kalman.Measurement(v=z) if index == kalman.V else kalman.Measurement(a=z)
-            h.state = kalman.update(h.state, meas, self.config.filter)
+            h.state = kalman.update_scalar(h.state, index, z, var)
 
     def _normalise(self) -> None:
-        # Merge hypotheses that have come onto the same place of the same track.
+        # Merge hypotheses that have come onto the same place of the same track and
+        # whose paths ahead agree (children of one switch share their place until the toe).
         merged: list[Hypothesis] = []
+        keys: list[tuple[str, int, float, str]] = []
         for h in sorted(self.hyps, key=lambda h: -h.log_w):
             tid, s, direction = h.place(h.state.s)
-            twin = next((m for m in merged if m.place(m.state.s)[0] == tid
-                         and m.place(m.state.s)[2] == direction
-                         and abs(m.place(m.state.s)[1] - s) < 2.0), None)
+            ahead = h.legs[-1].track_id
+            twin = next((k for k, (t2, d2, s2, a2) in enumerate(keys)
+                         if t2 == tid and d2 == direction and a2 == ahead and abs(s2 - s) < 2.0), None)
             if twin is not None:
-                twin.log_w = np.logaddexp(twin.log_w, h.log_w)
+                merged[twin].log_w = float(np.logaddexp(merged[twin].log_w, h.log_w))
             else:
                 merged.append(h)
+                keys.append((tid, direction, s, ahead))
         top = max(h.log_w for h in merged)
         total = top + math.log(sum(math.exp(h.log_w - top) for h in merged))
-        for h in merged:
-            h.log_w -= total
         floor = math.log(self.net.weight_floor)
-        kept = [h for h in merged if h.log_w >= floor][: self.net.max_hypotheses]
-        total = math.log(sum(math.exp(h.log_w) for h in kept))
+        kept = [h for h in merged if h.log_w - total >= floor][: self.net.max_hypotheses]
+        top = max(h.log_w for h in kept)
+        total = top + math.log(sum(math.exp(h.log_w - top) for h in kept))
         for h in kept:
             h.log_w -= total
         self.hyps = kept

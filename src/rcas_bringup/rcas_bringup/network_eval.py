@@ -1,0 +1,92 @@
+"""Score an estimator on a network run: along-track error, branches, rejections, time per update."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rcas_bringup.network_scenario import NetworkRun
+from rcas_common.track_map import TrackMap
+from rcas_estimator.estimator import EstimatorConfig
+from rcas_estimator.network import make_estimator
+
+
+@dataclass
+class Score:
+    rule: str
+    rms_m: float                       # outside the GNSS outage
+    max_err_m: float
+    passages: int
+    wrong_branch: int                  # passages still on a wrong branch 30 m past the clearance point
+    resolve_after_clearance_m: list[float] = field(default_factory=list)  # per passage
+    resolve_after_toe_m: list[float] = field(default_factory=list)
+    max_speed_err_in_slip_mps: float = math.nan
+    rejected: dict[str, int] = field(default_factory=dict)
+    update_us: list[float] = field(default_factory=list)
+
+
+def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0) -> Score:
+    est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m), rule)
+    events = sorted([(t, 0, (lat, lon)) for t, lat, lon in run.gnss]
+                    + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu],
+                    key=lambda e: (e[0], e[1]))
+    i = 0
+    errs, err_t, on_true, speed_err = [], [], [], []
+    update_us = []
+    for k, t in enumerate(run.t):
+        t0 = time.perf_counter()
+        while i < len(events) and events[i][0] <= t + 1e-9:
+            et, kind, val = events[i]
+            if kind == 0:
+                est.add_gnss(et, *val)
+            elif kind == 1:
+                est.add_speed(et, val)
+            else:
+                est.add_accel(et, val)
+            i += 1
+        est.process(float(t))
+        e = est.estimate(float(t))
+        update_us.append((time.perf_counter() - t0) * 1e6)
+        if e is None:
+            errs.append(math.nan)
+            on_true.append(False)
+            speed_err.append(math.nan)
+            continue
+        tid, s, _ = run.route.place(run.d[k])
+        xt, yt, _ = track_map.xy_at(tid, s)
+        xe, ye, _ = track_map.xy_at(e.track_id, e.s_m)
+        errs.append(math.hypot(xe - xt, ye - yt))
+        # On the true path: the estimate's track is one the route uses within 60 m of the truth.
+        near = {run.route.place(dd)[0] for dd in (run.d[k] - 60, run.d[k] - 20, run.d[k], run.d[k] + 20,
+                                                  run.d[k] + 60) if 0 <= dd <= run.route.length_m}
+        on_true.append(e.track_id in near)
+        speed_err.append(abs(e.speed_mps - run.v[k]))
+    errs_a = np.array(errs)
+    outside = ~((run.t >= run.outage[0]) & (run.t < run.outage[1] + 5.0))
+    valid = outside & np.isfinite(errs_a) & (run.t > 10.0)  # after the start has settled
+    rms = float(np.sqrt(np.mean(errs_a[valid] ** 2)))
+    wrong, after_clear, after_toe = 0, [], []
+    on_true_a = np.array(on_true)
+    for p in run.passages:
+        # samples from the toe until the next 150 m (or the route's end)
+        sel = (run.d >= p.d_toe) & (run.d < p.d_toe + p.clearance_m + 150.0)
+        idx = np.nonzero(sel)[0]
+        if not idx.size:
+            continue
+        ok = on_true_a[idx]
+        # resolved: from the last sample that was off the true path on
+        bad = np.nonzero(~ok)[0]
+        resolved_at = run.d[idx[bad[-1] + 1]] if bad.size and bad[-1] + 1 < len(idx) else (
+            run.d[idx[0]] if not bad.size else math.inf)
+        after_toe.append(float(resolved_at - p.d_toe))
+        after_clear.append(float(max(resolved_at - (p.d_toe + p.clearance_m), 0.0)))
+        if resolved_at > p.d_toe + p.clearance_m + allowance_m:
+            wrong += 1
+    slip = (run.t >= run.slip[0]) & (run.t < run.slip[1] + 1.0)
+    rejected = {k: v for k, v in est.rejected.items()}
+    return Score(rule, rms, float(np.nanmax(errs_a[valid])), len(run.passages), wrong, after_clear,
+                 after_toe, float(np.nanmax(np.array(speed_err)[slip])) if slip.any() else math.nan,
+                 rejected, update_us)

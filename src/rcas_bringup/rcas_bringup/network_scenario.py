@@ -1,0 +1,285 @@
+"""Scenarios on a real tram network: a tram drives a DPO route of the Ostrava map.
+
+The route is rebuilt from the OSM ways of one route relation (their
+``@relations``), following only the moves the track graph allows. The tram
+accelerates, drives at a varying speed through the switches and merges of
+the route, and the sensors see: GNSS noise (sigma = 5 m), a 10 s outage, two
+multipath jumps of tens of metres, and a wheel-slip episode on the tachograph.
+Ground truth carries the true track and s. The same streams feed the bench
+(estimator core only) and the bundled bags (the node graph).
+
+    rcas_network_scenario --out bags/network   # needs ../shared/data (the OSM map)
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcas_common.paths import ostrava_map_path
+from rcas_common.track_map import Leg, TrackMap
+
+# The route and stretch of the bundled runs: DPO route 11, the first 4.5 km of the
+# longest drivable path through its ways (it passes 5 facing switches and 5 merges).
+ROUTE = '11'
+
+
+@dataclass(frozen=True)
+class Route:
+    """A drivable path: legs with their start distance along the path."""
+
+    legs: tuple[Leg, ...]
+    starts: tuple[float, ...]
+
+    @property
+    def length_m(self) -> float:
+        return self.starts[-1] + self.legs[-1].length_m
+
+    def place(self, d: float) -> tuple[str, float, int]:
+        i = max(int(np.searchsorted(self.starts, d, side='right')) - 1, 0)
+        leg = self.legs[i]
+        return leg.track_id, leg.s_from + leg.direction * (d - self.starts[i]), leg.direction
+
+    def cut(self, d_from: float, d_to: float) -> Route:
+        legs, starts = [], []
+        for leg, s0 in zip(self.legs, self.starts, strict=True):
+            a, b = max(s0, d_from), min(s0 + leg.length_m, d_to)
+            if b <= a:
+                continue
+            legs.append(Leg(leg.track_id, leg.direction, leg.s_from + leg.direction * (a - s0),
+                            leg.s_from + leg.direction * (b - s0)))
+            starts.append(a - d_from)
+        return Route(tuple(legs), tuple(starts))
+
+
+def route_path(track_map: TrackMap, ref: str = ROUTE) -> Route:
+    """The longest path through the ways of a route that the graph lets a tram drive."""
+    ways = [t for t, refs in track_map.routes.items() if ref in refs]
+    if not ways:
+        raise ValueError(f'no ways of route {ref!r} in the map')
+    best: list[tuple[str, int]] = []
+    best_len = -1.0
+    for start in ways:
+        for direction in (1, -1):
+            path, used = [(start, direction)], {start}
+            while True:
+                nexts = [(t, d) for t, d in track_map.successors(*path[-1])
+                         if t not in used and ref in track_map.routes[t]]
+                if not nexts:
+                    break
+                path.append(nexts[0])
+                used.add(nexts[0][0])
+            length = sum(track_map.tracks[t].length_m for t, _ in path)
+            if length > best_len:
+                best, best_len = path, length
+    legs, starts, d = [], [], 0.0
+    for tid, direction in best:
+        t = track_map.tracks[tid]
+        s0, s1 = (0.0, t.length_m) if direction > 0 else (t.length_m, 0.0)
+        legs.append(Leg(tid, direction, s0, s1))
+        starts.append(d)
+        d += t.length_m
+    return Route(tuple(legs), tuple(starts))
+
+
+@dataclass(frozen=True)
+class SwitchPassage:
+    """A facing switch on the route: where it is, which way the tram goes, where it clears."""
+
+    d_toe: float             # path distance of the toe
+    true_track: str
+    other_tracks: tuple[str, ...]
+    clearance_m: float       # distance after the toe where the branches are 3.5 m apart
+
+
+def switch_passages(track_map: TrackMap, route: Route, separation_m: float = 3.5) -> list[SwitchPassage]:
+    out = []
+    for k in range(len(route.legs) - 1):
+        leg, nxt = route.legs[k], route.legs[k + 1]
+        options = track_map.successors(leg.track_id, leg.direction)
+        if len(options) < 2:
+            continue
+        others = tuple(t for t, _ in options if t != nxt.track_id)
+        d_toe = route.starts[k + 1]
+        clearance = 200.0
+        for step in np.arange(1.0, 200.0, 1.0):
+            if d_toe + step >= route.length_m:
+                break
+            tid, s, _ = route.place(d_toe + step)
+            x, y, _ = track_map.xy_at(tid, s)
+            if min(track_map.project_on(o, x, y).distance_m for o in others) >= separation_m:
+                clearance = float(step)
+                break
+        out.append(SwitchPassage(d_toe, nxt.track_id, others, clearance))
+    return out
+
+
+def merges(track_map: TrackMap, route: Route) -> int:
+    return sum(1 for leg in route.legs[1:] if len(track_map.predecessors(leg.track_id, leg.direction)) >= 2)
+
+
+@dataclass(frozen=True)
+class NetworkRunSpec:
+    seed: int
+    d_from: float = 0.0
+    length_m: float = 4500.0
+    cruise_mps: float = 11.0
+    accel_mps2: float = 1.0
+    gnss_std_m: float = 5.0
+    tacho_std_mps: float = 0.5
+    imu_std_mps2: float = math.sqrt(0.1)
+    outage_s: float = 10.0
+    multipath_m: tuple[float, float] = (35.0, 50.0)
+    multipath_s: float = 1.0
+    slip_mps: float = 3.0
+    slip_s: float = 2.0
+    antenna_offset_m: float = 2.0
+
+
+@dataclass
+class NetworkRun:
+    """Sensor streams and truth of one run (times in s from the start)."""
+
+    spec: NetworkRunSpec
+    route: Route
+    t: np.ndarray            # truth at 10 Hz
+    d: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    gnss: list[tuple[float, float, float]]   # (t, lat, lon)
+    tacho: list[tuple[float, float]]         # (t, speed)
+    imu: list[tuple[float, float]]           # (t, accel)
+    outage: tuple[float, float]
+    multipath: list[tuple[float, float]]
+    slip: tuple[float, float]
+    passages: list[SwitchPassage]
+    merges: int
+
+
+def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRunSpec) -> NetworkRun:
+    rng = np.random.default_rng(spec.seed)
+    route = full_route.cut(spec.d_from, spec.d_from + spec.length_m)
+    dt = 0.1
+    ts, ds, vs, as_ = [], [], [], []
+    t = d = v = 0.0
+    phase = rng.uniform(0, 2 * math.pi)
+    while d < route.length_m - 5.0:
+        target = spec.cruise_mps * (1.0 + 0.2 * math.sin(2 * math.pi * t / 90.0 + phase))
+        a = float(np.clip(target - v, -spec.accel_mps2, spec.accel_mps2)) if t > 3.0 else 0.0
+        ts.append(t)
+        ds.append(d)
+        vs.append(v)
+        as_.append(a)
+        d += v * dt + 0.5 * a * dt * dt
+        v = max(v + a * dt, 0.0)
+        t = round(t + dt, 6)
+    t_arr = np.array(ts)
+    d_arr, v_arr, a_arr = np.array(ds), np.array(vs), np.array(as_)
+    end = t_arr[-1]
+    outage = (float(rng.uniform(0.3, 0.5) * end), 0.0)
+    outage = (outage[0], outage[0] + spec.outage_s)
+    multipath = [(float(rng.uniform(0.15, 0.25) * end), spec.multipath_m[0]),
+                 (float(rng.uniform(0.6, 0.7) * end), spec.multipath_m[1])]
+    accelerating = t_arr[a_arr > 0.5 * spec.accel_mps2]
+    slip_t = float(accelerating[len(accelerating) // 2]) if accelerating.size else 5.0
+    gnss, tacho, imu = [], [], []
+    for i, tk in enumerate(t_arr):
+        tid, s, direction = route.place(max(d_arr[i] - spec.antenna_offset_m, 0.0))
+        x, y, _ = track_map.xy_at(tid, s)
+        x += rng.normal(0.0, spec.gnss_std_m)
+        y += rng.normal(0.0, spec.gnss_std_m)
+        for t_mp, jump in multipath:
+            if t_mp <= tk < t_mp + spec.multipath_s:
+                angle = 2 * math.pi * ((t_mp * 7.3) % 1.0)
+                x += jump * math.cos(angle)
+                y += jump * math.sin(angle)
+        if not (outage[0] <= tk < outage[1]):
+            lat, lon = track_map.to_latlon(x, y)
+            gnss.append((float(tk), lat, lon))
+        imu.append((float(tk), float(a_arr[i] + rng.normal(0.0, spec.imu_std_mps2))))
+        if i % 5 == 0:
+            extra = spec.slip_mps if slip_t <= tk < slip_t + spec.slip_s else 0.0
+            reading = 0.0 if v_arr[i] == 0.0 else max(0.0, v_arr[i] + extra + rng.normal(0.0, spec.tacho_std_mps))
+            tacho.append((float(tk), float(reading)))
+    return NetworkRun(spec, route, t_arr, d_arr, v_arr, a_arr, gnss, tacho, imu, outage, multipath,
+                      (slip_t, slip_t + spec.slip_s), switch_passages(track_map, route), merges(track_map, route))
+
+
+def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_unix_s: float = 1_591_000_000.0,
+                      namespace: str = '/tram_1') -> Path:
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
+
+    from rcas_bringup.bags import write_bag
+    from rcas_common import ros
+    from rcas_msgs.msg import GroundTruth
+
+    msgs: list[tuple[str, int, Any]] = []
+
+    def ns_of(t: float) -> int:
+        return int(round((start_unix_s + t) * 1e9))
+
+    var = run.spec.gnss_std_m ** 2
+    for t, lat, lon in run.gnss:
+        fix = NavSatFix()
+        fix.header.stamp, fix.header.frame_id = ros.to_stamp(start_unix_s + t), 'gnss'
+        fix.status.status, fix.status.service = NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS
+        fix.latitude, fix.longitude, fix.altitude = lat, lon, math.nan
+        fix.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4 * var]
+        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+        msgs.append((f'{namespace}/gnss/fix', ns_of(t), fix))
+    for t, accel in run.imu:
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = ros.to_stamp(start_unix_s + t), 'imu'
+        imu.orientation_covariance[0] = -1.0
+        imu.angular_velocity_covariance[0] = -1.0
+        imu.linear_acceleration.x = accel
+        msgs.append((f'{namespace}/imu/data', ns_of(t), imu))
+    for t, speed in run.tacho:
+        tw = TwistStamped()
+        tw.header.stamp, tw.header.frame_id = ros.to_stamp(start_unix_s + t), 'base_link'
+        tw.twist.linear.x = speed
+        msgs.append((f'{namespace}/tacho/twist', ns_of(t), tw))
+    for i, t in enumerate(run.t):
+        tid, s, _ = run.route.place(run.d[i])
+        gt = GroundTruth()
+        gt.header.stamp, gt.header.frame_id = ros.to_stamp(start_unix_s + float(t)), 'truth'
+        gt.track_id, gt.s_m = tid, float(s)
+        gt.speed_mps, gt.acceleration_mps2 = float(run.v[i]), float(run.a[i])
+        gt.gap_m = math.nan
+        msgs.append((f'{namespace}/truth/state', ns_of(float(t)), gt))
+    msgs.sort(key=lambda m: m[1])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_bag(path, msgs)
+    return path
+
+
+BUNDLED = (NetworkRunSpec(seed=11, d_from=0.0), NetworkRunSpec(seed=12, d_from=4000.0))
+
+
+def main(args: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--out', type=Path, default=Path('bags'))
+    ns = parser.parse_args(args)
+    path = ostrava_map_path()
+    if not path.exists():
+        print(f'the Ostrava map is not at {path}: nothing to generate')
+        return 1
+    track_map = TrackMap.from_geojson_file(path)
+    full = route_path(track_map)
+    for spec in BUNDLED:
+        run = simulate_network_run(track_map, full, spec)
+        bag = write_network_bag(track_map, run, ns.out / f'ostrava_route{ROUTE}_seed{spec.seed}')
+        print(f'{bag}: {run.route.length_m:.0f} m, {run.t[-1]:.0f} s, {len(run.passages)} facing switches, '
+              f'{run.merges} merges, outage {run.outage[0]:.0f}-{run.outage[1]:.0f} s, '
+              f'multipath at {[round(t) for t, _ in run.multipath]} s, slip at {run.slip[0]:.0f} s')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
