@@ -70,9 +70,11 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
     rms = float(np.sqrt(np.mean(errs_a[valid] ** 2)))
     wrong, after_clear, after_toe = 0, [], []
     on_true_a = np.array(on_true)
-    for p in run.passages:
-        # samples from the toe until the next 150 m (or the route's end)
-        sel = (run.d >= p.d_toe) & (run.d < p.d_toe + p.clearance_m + 150.0)
+    toes = [p.d_toe for p in run.passages] + [math.inf]
+    for n, p in enumerate(run.passages):
+        # samples from the toe for 150 m past the clearance point, or up to the next toe
+        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1])
+        sel = (run.d >= p.d_toe) & (run.d < end)
         idx = np.nonzero(sel)[0]
         if not idx.size:
             continue

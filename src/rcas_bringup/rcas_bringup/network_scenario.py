@@ -166,7 +166,8 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
     route = full_route.cut(spec.d_from, spec.d_from + spec.length_m)
     dt = 0.1
     ts, ds, vs, as_ = [], [], [], []
-    t = d = v = 0.0
+    t = v = 0.0
+    d = spec.antenna_offset_m + 1.0  # the whole tram on the stretch, antenna included
     phase = rng.uniform(0, 2 * math.pi)
     while d < route.length_m - 5.0:
         target = spec.cruise_mps * (1.0 + 0.2 * math.sin(2 * math.pi * t / 90.0 + phase))
@@ -189,7 +190,7 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
     slip_t = float(accelerating[len(accelerating) // 2]) if accelerating.size else 5.0
     gnss, tacho, imu = [], [], []
     for i, tk in enumerate(t_arr):
-        tid, s, direction = route.place(max(d_arr[i] - spec.antenna_offset_m, 0.0))
+        tid, s, direction = route.place(d_arr[i] - spec.antenna_offset_m)
         x, y, _ = track_map.xy_at(tid, s)
         x += rng.normal(0.0, spec.gnss_std_m)
         y += rng.normal(0.0, spec.gnss_std_m)

@@ -32,6 +32,7 @@ from rcas_estimator.estimator import ACCEL, GNSS, SPEED, Estimate, EstimatorConf
 from rcas_estimator.kalman import FilterConfig, FilterState
 
 CHI2_1DOF = 10.83  # p = 0.001
+CHI2_1DOF_SPEED = 6.63  # p = 0.01: a wheel slip partly hidden by noise must not pass
 CHI2_2DOF = 13.82
 BRANCH_RULES = ('paper', 'multi_hypothesis')
 
@@ -81,7 +82,7 @@ class NetworkConfig:
     branch_rule: str = 'multi_hypothesis'
     init_radius_m: float = 15.0      # tracks this close to the first fix are candidates
     lookahead_m: float = 30.0        # paths are extended (and branched) this far ahead
-    weight_floor: float = 1e-3       # hypotheses below this share are dropped
+    weight_floor: float = 1e-4       # hypotheses below this share are dropped
     resolved_share: float = 0.99     # the branch is resolved above this share
     max_hypotheses: int = 12
     outlier_share: float = 0.05      # robust likelihood: share of fixes that may be outliers
@@ -130,9 +131,9 @@ class NetworkEstimator(TrackEstimator):
             h.state = kalman.predict(h.state, t, cfg)
         self._extend_paths()
         if SPEED in values:
-            self._scalar_update(kalman.V, float(values[SPEED]), cfg.var_v, SPEED)
+            self._scalar_update(kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
         if ACCEL in values:
-            self._scalar_update(kalman.A, float(values[ACCEL]), cfg.var_a, ACCEL)
+            self._scalar_update(kalman.A, float(values[ACCEL]), cfg.var_a, ACCEL, CHI2_1DOF)
         if GNSS in values:
             self._gnss_update(*values[GNSS])
         self._normalise()
@@ -154,10 +155,20 @@ class NetworkEstimator(TrackEstimator):
             for direction in directions:
                 s_front = proj.s_m + direction * self.config.antenna_offset_m
                 length = self.map.tracks[proj.track_id].length_m
-                leg = PathLeg(proj.track_id, direction, s_front, 0.0,
-                              (length - s_front) if direction > 0 else s_front)
+                # The path starts up to 60 m behind the tram, so that every hypothesis
+                # can place fixes that fall behind it (otherwise the direction whose
+                # path happens to cover them wins by geometry alone).
+                s0 = min(max(s_front - direction * 60.0, 0.0), length)
+                behind = abs(s_front - s0)
+                leg = PathLeg(proj.track_id, direction, s0, -behind,
+                              (length - s0) if direction > 0 else s0)
                 state = kalman.initial_state(t, 0.0, v0, float(values.get(ACCEL, 0.0)), cfg)
-                self.hyps.append(Hypothesis([leg], state))
+                # P0 = I (Table I) claims a 1 m position from a 5 m fix: on a network
+                # that overconfidence lets a wrong track or direction win before the
+                # first fixes have been averaged. Start s with the fix's own variance.
+                P = state.P.copy()
+                P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], cfg.var_s)
+                self.hyps.append(Hypothesis([leg], FilterState(t, state.x, P)))
         self._normalise()
 
     def _extend_paths(self) -> None:
@@ -271,12 +282,12 @@ class NetworkEstimator(TrackEstimator):
                 self.counters['branch resets (paper rule)'] += 1
                 return
 
-    def _scalar_update(self, index: int, z: float, var: float, sensor: str) -> None:
+    def _scalar_update(self, index: int, z: float, var: float, sensor: str, gate: float) -> None:
         top = max(self.hyps, key=lambda h: h.log_w)
         for h in self.hyps:
             innov = z - h.state.x[index]
             S = h.state.P[index, index] + var
-            if innov * innov / S > CHI2_1DOF:
+            if innov * innov / S > gate:
                 if h is top:
                     self.rejected[f'{sensor}: innovation beyond the chi-square gate'] += 1
                 continue
