@@ -8,7 +8,10 @@ multipath jumps of tens of metres, and a wheel-slip episode on the tachograph.
 Ground truth carries the true track and s. The same streams feed the bench
 (estimator core only) and the bundled bags (the node graph).
 
-    rcas_network_scenario --out bags/network   # needs ../shared/data (the OSM map)
+    python -m rcas_bringup.network_scenario --out out/bags   # needs ../shared/data (the OSM map)
+
+The bags are derived from OpenStreetMap data (ODbL) and are never committed:
+like the map, they are made where the data is, by the tests and on demand.
 """
 
 from __future__ import annotations
@@ -24,8 +27,8 @@ import numpy as np
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap
 
-# The route and stretch of the bundled runs: DPO route 11, the first 4.5 km of the
-# longest drivable path through its ways (it passes 5 facing switches and 5 merges).
+# The route of the bundled runs: DPO route 11, whose longest drivable path through
+# its ways is 31.8 km with 17 facing switches and 17 merges.
 ROUTE = '11'
 
 
@@ -260,12 +263,14 @@ def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_un
     return path
 
 
-BUNDLED = (NetworkRunSpec(seed=11, d_from=0.0), NetworkRunSpec(seed=12, d_from=4000.0))
+# Two stretches of route 11 with 10 and 8 switches (facing + merging).
+BUNDLED = (NetworkRunSpec(seed=11, d_from=24250.0, length_m=7000.0),
+           NetworkRunSpec(seed=12, d_from=0.0, length_m=7000.0))
 
 
 def main(args: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--out', type=Path, default=Path('bags'))
+    parser.add_argument('--out', type=Path, default=Path('out/bags'))
     ns = parser.parse_args(args)
     path = ostrava_map_path()
     if not path.exists():

@@ -113,3 +113,75 @@ def test_grade_ahead_in_either_direction():
     assert m.grade_ahead('t1', 10.0, 1, 20.0) == ((0.0,), (pytest.approx(2.0 / seg[1]),))
     flat = TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.001, 49.0]])))
     assert flat.grade_ahead('t1', 1.0, 1, 100.0) is None
+
+
+# -- the graph, on the small network shipped in the repo --------------------------------
+
+@pytest.fixture(scope='module')
+def net() -> TrackMap:
+    return TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+
+
+def test_network_report(net):
+    r = net.report
+    assert (r.ways, r.tracks, r.split_ways) == (9, 10, 1)  # 'beyond' split where 'spur' ends
+    assert (r.junctions, r.switches, r.crossings) == (3, 1, 1)
+    assert r.dead_ends == 10 and r.blocked_ends == 1  # the spur meets 'beyond' at ~60 degrees
+
+
+def test_switch_moves_toe_to_both_legs_never_leg_to_leg(net):
+    assert sorted(net.successors('approach', 1)) == [('diverging', 1), ('straight', 1)]
+    assert net.successors('straight', -1) == [('approach', -1)]
+    assert net.successors('diverging', -1) == [('approach', -1)]
+
+
+def test_diamond_crossing_straight_through_only(net):
+    assert net.successors('straight', 1) == [('beyond#1', 1)]
+    assert net.successors('cross_south', 1) == [('cross_north', 1)]
+    assert net.successors('beyond#1', -1) == [('straight', -1)]
+
+
+def test_no_join_without_a_shared_node(net):
+    # the flyover crosses 'straight' and 'parallel' geometrically; the parallel track runs 4 m beside
+    assert net.successors('flyover', 1) == [] and net.successors('flyover', -1) == []
+    assert net.successors('parallel', 1) == [] and net.successors('parallel', -1) == []
+    assert net.successors('spur', 1) == []  # blocked: no smooth move at its end
+
+
+def test_paths_ahead_branch_at_the_switch(net):
+    paths = net.paths_ahead('approach', 250.0, 1, 200.0)
+    assert sorted(p[-1].track_id for p in paths) == ['diverging', 'straight']
+    assert all(sum(leg.length_m for leg in p) == pytest.approx(200.0) for p in paths)
+    back = net.paths_ahead('straight', 50.0, -1, 400.0)
+    assert [[leg.track_id for leg in p] for p in back] == [['straight', 'approach']]
+    assert sum(leg.length_m for leg in back[0]) == pytest.approx(50.0 + 300.0)  # ends at the dead end
+
+
+def test_nearby_finds_parallel_tracks(net):
+    x, y, _ = net.xy_at('approach', 200.0)
+    found = {p.track_id: p.distance_m for p in net.nearby(x, y, 10.0)}
+    assert found['approach'] == pytest.approx(0.0, abs=1e-6)
+    assert found['parallel'] == pytest.approx(4.0, abs=0.01)
+
+
+def test_self_overlapping_way_rejected():
+    with pytest.raises(TrackMapError, match='feature back: self-overlapping way'):
+        TrackMap.from_geojson(collection(line([[18.0, 49.0], [18.002, 49.0], [18.001, 49.0]], 'back')))
+
+
+@pytest.mark.skipif(not __import__('rcas_common.paths', fromlist=['x']).ostrava_map_path().exists(),
+                    reason='the Ostrava OSM map is not in ../shared/data')
+def test_ostrava_network_loads_fast_and_reports_its_graph():
+    import time
+
+    from rcas_common.paths import ostrava_map_path
+
+    t0 = time.perf_counter()
+    m = TrackMap.from_geojson_file(ostrava_map_path())
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 2.0
+    assert m.report.ways == 320
+    assert m.report.length_km == pytest.approx(123.0, abs=1.0)
+    assert m.report.junctions == 78
+    assert m.report.dead_ends == 14
+    assert sum(1 for refs in m.routes.values() if '11' in refs) > 50

@@ -64,6 +64,7 @@ class Hypothesis:
     alternatives: list[list[PathLeg]] = field(default_factory=list)  # paper rule: other branches
     closer_count: dict[int, int] = field(default_factory=dict)
     gnss_misses: int = 0
+    lateral_ema: float = 0.0  # running mean of the fixes' signed offset from its track (~1 s)
 
     def leg_at(self, d: float) -> PathLeg:
         for leg in reversed(self.legs):
@@ -88,6 +89,10 @@ class NetworkConfig:
     outlier_share: float = 0.05      # robust likelihood: share of fixes that may be outliers
     paper_reset_fixes: int = 5       # paper rule: fixes closer to another branch before a reset
     relocalise_after: int = 30       # consecutive rejected fixes before starting again from GNSS
+    birth_every: int = 10            # steps between looks for nearby tracks no hypothesis is on
+    birth_radius_m: float = 10.0     # ... that close to the best estimate
+    birth_share: float = 1e-3        # the prior share a new-born hypothesis starts with
+    birth_offset_m: float = 1.5      # ... when the fixes have drifted this far to one side
 
     def __post_init__(self) -> None:
         if self.branch_rule not in BRANCH_RULES:
@@ -136,8 +141,42 @@ class NetworkEstimator(TrackEstimator):
             self._scalar_update(kalman.A, float(values[ACCEL]), cfg.var_a, ACCEL, CHI2_1DOF)
         if GNSS in values:
             self._gnss_update(*values[GNSS])
+        self._steps += 1
+        if self.net.branch_rule != 'paper' and self._steps % self.net.birth_every == 0:
+            self._births()
         self._normalise()
         return 1
+
+    _steps = 0
+
+    def _births(self) -> None:
+        """Spawn a hypothesis on every nearby track no hypothesis is on (a parallel track
+        the start got wrong, say): without it one early mistake would be kept for good."""
+        top = max(self.hyps, key=lambda h: h.log_w)
+        if abs(top.lateral_ema) < self.net.birth_offset_m:
+            return  # the fixes centre on our track: no reason to look for another
+        tid, s, direction = top.place(top.state.s)
+        x, y, i = self.map.xy_at(tid, s)
+        heading = self.map.tracks[tid].heading[i] + (0.0 if direction > 0 else 180.0)
+        taken = {h.place(h.state.s)[0] for h in self.hyps}
+        for proj in self.map.nearby(x, y, self.net.birth_radius_m):
+            if proj.track_id in taken:
+                continue
+            other = self.map.tracks[proj.track_id]
+            _, _, j = self.map.xy_at(proj.track_id, proj.s_m)
+            cos = math.cos(math.radians(other.heading[j] - heading))
+            if abs(cos) < math.cos(math.radians(30.0)):
+                continue  # a track crossing ours (bridge, crossing): not where we are going
+            d_dir = 1 if cos > 0.0 else -1
+            s0 = min(max(proj.s_m - d_dir * 60.0, 0.0), other.length_m)
+            behind = abs(proj.s_m - s0)
+            leg = PathLeg(proj.track_id, d_dir, s0, top.state.s - behind,
+                          (other.length_m - s0) if d_dir > 0 else s0)
+            P = top.state.P.copy()
+            P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], self.config.filter.var_s)
+            self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
+                                        top.log_w + math.log(self.net.birth_share)))
+            self.counters['hypotheses spawned'] += 1
 
     def _initialise(self, t: float, values: dict[str, object], speed: float | None = None) -> None:
         x, y = values[GNSS]
@@ -256,6 +295,7 @@ class NetworkEstimator(TrackEstimator):
                     top_rejected = True
                 continue
             h.gnss_misses = 0
+            h.lateral_ema = 0.9 * h.lateral_ema + 0.1 * proj.lateral_m
             h.state = kalman.update_scalar(h.state, kalman.S, d_meas, cfg.var_s)
             if self.net.branch_rule == 'paper':
                 self._paper_check(h, x, y, proj.distance_m)
