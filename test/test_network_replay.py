@@ -72,8 +72,7 @@ def test_along_track_error_and_branches_through_the_node_graph(replayed):
         xe, ye, _ = track_map.xy_at(st.track_id, st.s_m)
         errs.append(math.hypot(xe - xt, ye - yt))
         t_rel.append(t)
-        near = {run.route.place(x)[0] for x in (d - 40, d - 15, d, d + 15, d + 40) if 0 <= x <= run.route.length_m}
-        on_path.append(st.track_id in near)
+        on_path.append(st.track_id in run.route.tracks_between(d - 30.0, d + 30.0))
     errs_a, t_a = np.array(errs), np.array(t_rel)
     outside = (t_a > 10.0) & ~((t_a >= run.outage[0]) & (t_a < run.outage[1] + 5.0))
     rms = float(np.sqrt(np.mean(errs_a[outside] ** 2)))

@@ -59,10 +59,8 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
         xt, yt, _ = track_map.xy_at(tid, s)
         xe, ye, _ = track_map.xy_at(e.track_id, e.s_m)
         errs.append(math.hypot(xe - xt, ye - yt))
-        # On the true path: the estimate's track is one the route uses within 60 m of the truth.
-        near = {run.route.place(dd)[0] for dd in (run.d[k] - 60, run.d[k] - 20, run.d[k], run.d[k] + 20,
-                                                  run.d[k] + 60) if 0 <= dd <= run.route.length_m}
-        on_true.append(e.track_id in near)
+        # On the true path: the estimate's track is one the route uses within 30 m of the truth.
+        on_true.append(e.track_id in run.route.tracks_between(run.d[k] - 30.0, run.d[k] + 30.0))
         speed_err.append(abs(e.speed_mps - run.v[k]))
     errs_a = np.array(errs)
     outside = ~((run.t >= run.outage[0]) & (run.t < run.outage[1] + 5.0))

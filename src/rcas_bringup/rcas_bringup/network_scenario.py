@@ -48,6 +48,11 @@ class Route:
         leg = self.legs[i]
         return leg.track_id, leg.s_from + leg.direction * (d - self.starts[i]), leg.direction
 
+    def tracks_between(self, d_from: float, d_to: float) -> set[str]:
+        """The tracks of every leg overlapping [d_from, d_to]."""
+        return {leg.track_id for leg, s0 in zip(self.legs, self.starts, strict=True)
+                if s0 <= d_to and s0 + leg.length_m >= d_from}
+
     def cut(self, d_from: float, d_to: float) -> Route:
         legs, starts = [], []
         for leg, s0 in zip(self.legs, self.starts, strict=True):

@@ -159,9 +159,14 @@ class NetworkEstimator(TrackEstimator):
         x, y, i = self.map.xy_at(tid, s)
         heading = self.map.tracks[tid].heading[i] + (0.0 if direction > 0 else 180.0)
         taken = {h.place(h.state.s)[0] for h in self.hyps}
-        for proj in self.map.nearby(x, y, self.net.birth_radius_m):
+        candidates = self.map.nearby(x, y, self.net.birth_radius_m)
+        if self._last_xy is not None:
+            # where the fixes are, too: a wrong branch runs away from the right one
+            candidates += self.map.nearby(*self._last_xy, self.net.birth_radius_m)
+        for proj in candidates:
             if proj.track_id in taken:
                 continue
+            taken.add(proj.track_id)
             other = self.map.tracks[proj.track_id]
             _, _, j = self.map.xy_at(proj.track_id, proj.s_m)
             cos = math.cos(math.radians(other.heading[j] - heading))
@@ -289,13 +294,13 @@ class NetworkEstimator(TrackEstimator):
             gauss = math.exp(-0.5 * chi2) / (2.0 * math.pi * math.sqrt(S * cfg.var_s))
             # Robust weight: a multipath fix must not wipe out the right hypothesis.
             h.log_w += math.log((1.0 - eps) * gauss + eps * 1e-4)
+            h.lateral_ema = 0.9 * h.lateral_ema + 0.1 * proj.lateral_m
             if chi2 > CHI2_2DOF:
                 h.gnss_misses += 1
                 if h is top:
                     top_rejected = True
                 continue
             h.gnss_misses = 0
-            h.lateral_ema = 0.9 * h.lateral_ema + 0.1 * proj.lateral_m
             h.state = kalman.update_scalar(h.state, kalman.S, d_meas, cfg.var_s)
             if self.net.branch_rule == 'paper':
                 self._paper_check(h, x, y, proj.distance_m)
