@@ -6,7 +6,8 @@ Each run: a random stretch of DPO route 11 (seeded), GNSS sigma = 5 m, a 10 s
 outage, two multipath jumps, a wheel-slip episode. Printed per rule: along-track
 RMS outside the outage, wrong-branch rate (still on a wrong branch 30 m past a
 switch's clearance point), distance past the clearance point until the right
-branch is held, rejected measurements, time per estimator update (sensor
+branch is held (from the first fix where the clearance point was passed
+in the outage; legs that never get 5 m apart are not scored), rejected measurements, time per estimator update (sensor
 checks + filter + map projection, one 10 Hz tick).
 """
 
@@ -36,8 +37,8 @@ def main() -> int:
     full = route_path(track_map)
     rng = np.random.default_rng(2026)
     rules = ('paper', 'multi_hypothesis')
-    acc = {r: {'sq': [], 'passages': 0, 'wrong': 0, 'resolve': [], 'slip': [], 'rejected': {}, 'us': []}
-           for r in rules}
+    acc = {r: {'sq': [], 'passages': 0, 'wrong': 0, 'resolve': [], 'slip': [], 'rejected': {}, 'us': [],
+               'unobservable': 0, 'in_outage': 0} for r in rules}
     for k in range(ns.runs):
         spec = NetworkRunSpec(seed=1000 + k, d_from=float(rng.uniform(0, full.length_m - ns.length)),
                               length_m=ns.length)
@@ -47,6 +48,8 @@ def main() -> int:
             a = acc[rule]
             a['sq'].append(sc.rms_m ** 2)
             a['passages'] += sc.passages
+            a['unobservable'] += sc.unobservable
+            a['in_outage'] += sc.in_outage
             a['wrong'] += sc.wrong_branch
             a['resolve'] += sc.resolve_after_clearance_m
             a['slip'].append(sc.max_speed_err_in_slip_mps)
@@ -61,7 +64,8 @@ def main() -> int:
         print(f'| {name} | ' + ' | '.join(f(acc[r]) for r in rules) + ' |')
 
     row('along-track RMS outside outages [m]', lambda a: f'{np.sqrt(np.mean(a["sq"])):.2f}')
-    row('switch passages', lambda a: f'{a["passages"]}')
+    row('switch passages scored (of them in the outage)', lambda a: f'{a["passages"]} ({a["in_outage"]})')
+    row('passages not scored: branches never 5 m apart', lambda a: f'{a["unobservable"]}')
     row('wrong-branch rate', lambda a: f'{a["wrong"] / max(a["passages"], 1):.1%} ({a["wrong"]})')
     row('resolved past clearance, median / 95 % / max [m]',
         lambda a: (lambda r: f'{np.median(r):.0f} / {np.percentile(r, 95):.0f} / {np.max(r):.0f}')(

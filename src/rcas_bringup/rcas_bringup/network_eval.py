@@ -19,13 +19,15 @@ class Score:
     rule: str
     rms_m: float                       # outside the GNSS outage
     max_err_m: float
-    passages: int
+    passages: int                      # observable passages scored
     wrong_branch: int                  # passages still on a wrong branch 30 m past the clearance point
     resolve_after_clearance_m: list[float] = field(default_factory=list)  # per passage
     resolve_after_toe_m: list[float] = field(default_factory=list)
     max_speed_err_in_slip_mps: float = math.nan
     rejected: dict[str, int] = field(default_factory=dict)
     update_us: list[float] = field(default_factory=list)
+    unobservable: int = 0              # branches never more than 5 m apart (they rejoin)
+    in_outage: int = 0                 # clearance point passed without GNSS: scored from the first fix
 
 
 def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0) -> Score:
@@ -69,9 +71,21 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
     wrong, after_clear, after_toe = 0, [], []
     on_true_a = np.array(on_true)
     toes = [p.d_toe for p in run.passages] + [math.inf]
+    d_outage = np.interp(run.outage, run.t, run.d)
+    unobservable = in_outage = scored = 0
     for n, p in enumerate(run.passages):
-        # samples from the toe for 150 m past the clearance point, or up to the next toe
-        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1])
+        if p.max_separation_m < 5.0:
+            unobservable += 1
+            continue
+        # Where the branch becomes observable: the clearance point, or the first fix
+        # after the outage if the tram passed the clearance point without GNSS.
+        observable_from = p.d_toe + p.clearance_m
+        if d_outage[0] - 30.0 <= observable_from <= d_outage[1]:
+            observable_from = float(d_outage[1])
+            in_outage += 1
+        scored += 1
+        # samples from the toe for 150 m past that point, or up to the next toe
+        end = min(observable_from + 150.0, toes[n + 1])
         sel = (run.d >= p.d_toe) & (run.d < end)
         idx = np.nonzero(sel)[0]
         if not idx.size:
@@ -82,11 +96,11 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
         resolved_at = run.d[idx[bad[-1] + 1]] if bad.size and bad[-1] + 1 < len(idx) else (
             run.d[idx[0]] if not bad.size else math.inf)
         after_toe.append(float(resolved_at - p.d_toe))
-        after_clear.append(float(max(resolved_at - (p.d_toe + p.clearance_m), 0.0)))
-        if resolved_at > p.d_toe + p.clearance_m + allowance_m:
+        after_clear.append(float(max(resolved_at - observable_from, 0.0)))
+        if resolved_at > observable_from + allowance_m:
             wrong += 1
     slip = (run.t >= run.slip[0]) & (run.t < run.slip[1] + 1.0)
     rejected = {k: v for k, v in est.rejected.items()}
-    return Score(rule, rms, float(np.nanmax(errs_a[valid])), len(run.passages), wrong, after_clear,
+    return Score(rule, rms, float(np.nanmax(errs_a[valid])), scored, wrong, after_clear,
                  after_toe, float(np.nanmax(np.array(speed_err)[slip])) if slip.any() else math.nan,
-                 rejected, update_us)
+                 rejected, update_us, unobservable, in_outage)

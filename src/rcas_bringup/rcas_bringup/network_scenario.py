@@ -103,6 +103,8 @@ class SwitchPassage:
     true_track: str
     other_tracks: tuple[str, ...]
     clearance_m: float       # distance after the toe where the branches are 3.5 m apart
+    max_separation_m: float  # how far apart the branches get within 200 m: below ~5 m
+                             # (legs that rejoin, a gauntlet) GNSS cannot tell them apart
 
 
 def switch_passages(track_map: TrackMap, route: Route, separation_m: float = 3.5) -> list[SwitchPassage]:
@@ -115,15 +117,17 @@ def switch_passages(track_map: TrackMap, route: Route, separation_m: float = 3.5
         others = tuple(t for t, _ in options if t != nxt.track_id)
         d_toe = route.starts[k + 1]
         clearance = 200.0
+        widest = 0.0
         for step in np.arange(1.0, 200.0, 1.0):
             if d_toe + step >= route.length_m:
                 break
             tid, s, _ = route.place(d_toe + step)
             x, y, _ = track_map.xy_at(tid, s)
-            if min(track_map.project_on(o, x, y).distance_m for o in others) >= separation_m:
+            gap = min(track_map.project_on(o, x, y).distance_m for o in others)
+            widest = max(widest, gap)
+            if gap >= separation_m and clearance == 200.0:
                 clearance = float(step)
-                break
-        out.append(SwitchPassage(d_toe, nxt.track_id, others, clearance))
+        out.append(SwitchPassage(d_toe, nxt.track_id, others, clearance, widest))
     return out
 
 
