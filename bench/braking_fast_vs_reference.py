@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument('--tram-type', default=None)
     ns = parser.parse_args()
     tram = TramType.from_yaml(ns.tram_type or default_tram_type_file())
-    fast_t, ref_t, rows = [], [], []
+    fast_t, ref_t = [], []
     worst = (0.0, None)
     no_stop = agree_no_stop = 0
     for adh_name, adh in (('dry', DRY), ('wet', WET)):

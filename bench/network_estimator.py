@@ -67,9 +67,12 @@ def main() -> int:
     row('switch passages scored (of them in the outage)', lambda a: f'{a["passages"]} ({a["in_outage"]})')
     row('passages not scored: branches never 5 m apart', lambda a: f'{a["unobservable"]}')
     row('wrong-branch rate', lambda a: f'{a["wrong"] / max(a["passages"], 1):.1%} ({a["wrong"]})')
+    def metres(x: float) -> str:
+        return 'never' if not np.isfinite(x) else f'{x:.0f}'
+
     row('resolved past clearance, median / 95 % / max [m]',
-        lambda a: (lambda r: f'{np.median(r):.0f} / {np.percentile(r, 95):.0f} / {np.max(r):.0f}')(
-            np.array([x if np.isfinite(x) else 1e9 for x in a['resolve']])))
+        lambda a: ' / '.join(metres(float(q)) for q in (
+            np.median(a['resolve']), np.percentile(a['resolve'], 95), np.max(a['resolve']))))
     row('max speed error in the wheel slip [m/s]', lambda a: f'{np.nanmax(a["slip"]):.2f}')
     for key in sorted(set(acc[rules[0]]['rejected']) | set(acc[rules[1]]['rejected'])):
         row(f'rejected {key}', lambda a, key=key: f'{a["rejected"].get(key, 0)}')

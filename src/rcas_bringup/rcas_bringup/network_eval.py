@@ -36,7 +36,7 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
                     + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu],
                     key=lambda e: (e[0], e[1]))
     i = 0
-    errs, err_t, on_true, speed_err = [], [], [], []
+    errs, on_true, speed_err = [], [], []
     update_us = []
     for k, t in enumerate(run.t):
         t0 = time.perf_counter()

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from rcas_common.checks import require
 from rcas_common.track_map import TrackMap, heading_difference_deg
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
@@ -54,14 +55,8 @@ class DecisionConfig:
     lookahead_s: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ('reaction_time_s', 'caution_time_s', 'max_lateral_m', 'cam_timeout_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise DecisionError(f'{name} must be a positive number, got {value}')
-        for name in ('safety_margin_m', 'lookahead_s'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise DecisionError(f'{name} must be >= 0, got {value}')
+        require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m', 'cam_timeout_s'), DecisionError)
+        require(self, ('safety_margin_m', 'lookahead_s'), DecisionError, allow_zero=True)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rcas_common.checks import require
+
 from rcas_common.track_map import TrackMap
 from rcas_estimator import kalman
 from rcas_estimator.kalman import FilterConfig, FilterState, Measurement
@@ -55,11 +57,8 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise EstimatorError(f'direction must be +1 or -1, got {self.direction}')
-        for name in ('max_offtrack_m', 'max_position_std_m', 'gnss_timeout_s',
-                     'max_speed_mps', 'max_accel_mps2'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise EstimatorError(f'{name} must be a positive number, got {value}')
+        require(self, ('max_offtrack_m', 'max_position_std_m', 'gnss_timeout_s', 'max_speed_mps',
+                       'max_accel_mps2'), EstimatorError)
 
 
 @dataclass(frozen=True)

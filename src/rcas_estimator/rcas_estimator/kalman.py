@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rcas_common.checks import require
+
 S, V, A = 0, 1, 2
 
 
@@ -38,10 +40,7 @@ class FilterConfig:
     p0: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
-        for name in ('q', 'var_s', 'var_v', 'var_a'):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f'FilterConfig.{name} must be a positive number, got {value}')
+        require(self, ('q', 'var_s', 'var_v', 'var_a'), ValueError)
 
 
 @dataclass(frozen=True)
