@@ -10,13 +10,13 @@ cd "$ROOT"
 echo "== colcon test (package tests) =="
 # Sequential: node tests use real DDS; one package at a time keeps graphs apart.
 colcon test --executor sequential --return-code-on-test-failure \
-  --event-handlers console_direct+ --pytest-args -p no:cacheprovider
+  --event-handlers console_direct+ --pytest-args -p no:cacheprovider -rs
 rc_test=$?
 colcon test-result --all --verbose
 rc_result=$?
 
 echo "== pytest test/ (system tests: the full graph on the field-test bags) =="
-python -m pytest -p no:cacheprovider test
+python -m pytest -p no:cacheprovider -rs test
 rc_system=$?
 
 echo "== summary: colcon test rc=$rc_test, colcon test-result rc=$rc_result, system tests rc=$rc_system =="

@@ -102,3 +102,21 @@ def test_slip_and_multipath_rejected_and_counted(replayed):
     # through the 10 s outage the estimate is reported as dead reckoning, not lost
     during = [st for st in states if run.outage[0] + 3.0 <= to_sec(st.header.stamp) - T0 < run.outage[1]]
     assert during and all(st.valid and 'dead reckoning' in st.status for st in during)
+
+
+@pytest.mark.parametrize('spec', BUNDLED, ids=lambda s: f'seed{s.seed}')
+def test_both_runs_scored_on_the_estimator_core(spec):
+    from rcas_bringup.network_eval import score_run
+
+    track_map = TrackMap.from_geojson_file(ostrava_map_path())
+    run = simulate_network_run(track_map, route_path(track_map), spec)
+    sc = score_run(track_map, run, 'multi_hypothesis')
+    paper = score_run(track_map, run, 'paper')
+    print(f'seed {spec.seed}: RMS {sc.rms_m:.2f} m (paper rule {paper.rms_m:.2f} m), '
+          f'wrong branches {sc.wrong_branch}/{sc.passages} (paper rule {paper.wrong_branch}), '
+          f'resolved past clearance {[round(x) for x in sc.resolve_after_clearance_m]} m, '
+          f'median update {np.median(sc.update_us):.0f} us')
+    assert sc.rms_m <= 2.0
+    assert sc.wrong_branch == 0
+    assert max(sc.resolve_after_clearance_m) <= 30.0
+    assert sc.max_speed_err_in_slip_mps < 0.5
