@@ -57,7 +57,8 @@ def test_nothing_warns_while_the_true_gap_exceeds_twice_the_trigger(replayed):
         outputs = read_decoded(out / f'{name}_out', [f'{NS}/collision/warning'])
         truth = read_decoded(_bag(name), [f'{NS}/truth/state'])
         gap_at = {round(to_sec(g.header.stamp), 1): g.gap_m for g in truth[f'{NS}/truth/state']}
-        warned = [w for w in outputs[f'{NS}/collision/warning'] if w.level == 2]
+        # warnings raised (a latched warning held on after its trigger is not a new one)
+        warned = [w for w in outputs[f'{NS}/collision/warning'] if w.level == 2 and 'held' not in w.status]
         assert warned
         for w in warned:
             trigger = (w.braking_distance_m + w.safety_margin_m + w.reaction_distance_m

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'collision_node = rcas_collision.node:main',
+            'driver_alert_node = rcas_collision.alert_node:main',
         ],
     },
 )

@@ -1,9 +1,9 @@
-"""Entry script: start the four RCAS nodes of one tram.
+"""Entry script: start the RCAS nodes of one tram (four, and the driver alert).
 
     rcas_tram [--namespace /tram_1] [--params config/tram.yaml] [--processes]
               [--use-sim-time] [-p node.param:=value ...]
 
-By default all four nodes run in this process on one SingleThreadedExecutor.
+By default all nodes run in this process on one SingleThreadedExecutor.
 With ``--processes`` each node runs in its own process, started from its
 installed executable (``install/<pkg>/lib/<pkg>/<exe>``, the ``ros2 run``
 layout); Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
@@ -30,6 +30,7 @@ NODES = (
     ('rcas_braking', 'braking_node', 'braking', 'rcas_braking.node:BrakingNode'),
     ('rcas_v2x_bridge', 'v2x_bridge_node', 'v2x_bridge', 'rcas_v2x_bridge.node:V2xBridgeNode'),
     ('rcas_collision', 'collision_node', 'collision', 'rcas_collision.node:CollisionNode'),
+    ('rcas_collision', 'driver_alert_node', 'driver_alert', 'rcas_collision.alert_node:DriverAlertNode'),
 )
 
 

@@ -1,6 +1,13 @@
-"""Collision decision for a leader on my track: the paper's trigger (eq. 3).
+"""Collision decision: which trams matter on the track graph, and whether my braking clears them.
+
+For a standing leader on my path this is the paper's trigger (eq. 3):
 
     warn  <=>  d_br + d_s + v * t_r + v_c * T_look >= d_g
+
+and in general: my trajectory (speed held for t_r, then the predicted braking)
+against the other's (propagated from its CAM at constant speed; a tram coming
+towards me assumed to brake after t_r), warning when the least separation
+would fall below d_s.
 
 The last term is ours: the decision runs once per estimate (T = 0.1 s), so
 eq. 3 alone first fires up to one period of closing travel (1.4 m at 50 km/h)
@@ -19,13 +26,15 @@ stationary leader stays put).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from rcas_common.checks import require
 from rcas_common.track_map import TrackMap, heading_difference_deg
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
-TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON = 0, 1, 2
+TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON, TYPE_FLANK = 0, 1, 2, 3
 
 
 class DecisionError(ValueError):
@@ -51,12 +60,20 @@ class DecisionConfig:
     safety_margin_m: float = 0.0
     caution_time_s: float = 2.0
     max_lateral_m: float = 1.5
-    cam_timeout_s: float = 3.0
+    cam_timeout_s: float = 3.0  # kept for the parameter name; see lost_after_s
     lookahead_s: float = 0.1
+    stale_after_s: float = 1.5       # an older CAM is widened by max speed x age
+    lost_after_s: float = 3.0        # no CAM for longer: the tram is lost (degraded while it matters)
+    forget_after_s: float = 60.0     # ... until it could be anywhere
+    max_tram_speed_mps: float = 80.0 / 3.6
+    other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
+    min_branch_probability: float = 0.9
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m', 'cam_timeout_s'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s'), DecisionError, allow_zero=True)
+        require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
+                       'other_braking_mps2'), DecisionError)
 
 
 @dataclass(frozen=True)
@@ -70,6 +87,8 @@ class Own:
     direction: int
     valid: bool
     status: str = ''
+    branch_probability: float = 1.0
+    length_m: float = 15.1
 
 
 @dataclass(frozen=True)
@@ -107,68 +126,234 @@ class Decision:
 
 @dataclass(frozen=True)
 class Placed:
-    """Another tram placed on my track at my time."""
+    """Another tram placed on one of my paths ahead, at my time."""
 
     station_id: int
-    gap_m: float          # my front to its nearer end, along my driving direction
-    closing_mps: float    # rate at which the gap shrinks at constant speeds
+    gap_m: float          # my front to its nearer end (rear-end, head-on) or to the conflict point (flank)
+    other_speed_mps: float  # along my path: + moving away from me, - coming towards me
     collision_type: int
+    other_to_conflict_m: float = math.nan  # flank: its front to the conflict point
+    other_length_m: float = 0.0
+    widened_m: float = 0.0   # how far a stale CAM moved it towards me
 
 
-def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig) -> Placed | None:
-    """The other tram on my track ahead of me, or None when it cannot collide with me."""
-    proj = track_map.project(other.latitude_deg, other.longitude_deg, [own.track_id])
-    if proj.distance_m > config.max_lateral_m:
-        return None  # another track
-    track_heading = track_map.point_at(own.track_id, proj.s_m).heading_deg
-    if math.isfinite(other.heading_deg):
-        # +1: the other drives towards increasing s.
-        other_dir = 1 if heading_difference_deg(other.heading_deg, track_heading) <= 90.0 else -1
-    else:
-        other_dir = 0
+def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: float) -> int:
+    """+1 / -1: the other drives towards increasing / decreasing s of that track; 0: unknown."""
+    if not math.isfinite(other.heading_deg):
+        return 0
+    track_heading = track_map.point_at(track_id, s_m).heading_deg
+    return 1 if heading_difference_deg(other.heading_deg, track_heading) <= 90.0 else -1
+
+
+def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
+          horizon_m: float = 400.0) -> Placed | None:
+    """Where the other tram is relative to me on the track graph, or None when it cannot matter.
+
+    It matters when it stands or drives on one of my paths ahead (rear-end if it
+    drives my way, head-on if it comes towards me), or when a path of its own
+    joins one of mine ahead (flank, at a merging switch). A tram on a parallel
+    or crossing track that shares no path with mine never matters.
+    """
+    x, y = track_map.to_xy(other.latitude_deg, other.longitude_deg)
+    candidates = track_map.nearby(x, y, config.max_lateral_m)
+    if not candidates:
+        return None
     age = max(own.t - other.t, 0.0)
-    front = proj.s_m + (other_dir * other.speed_mps * age if other_dir else 0.0)
-    if other_dir:
-        ends = (front, front - other_dir * other.length_m)
-    else:
-        ends = (front - other.length_m, front + other.length_m)  # unknown orientation: both
-    gap = min((e - own.s_m) * own.direction for e in ends)
-    if max((e - own.s_m) * own.direction for e in ends) < 0.0:
-        return None  # wholly behind me
-    same_way = other_dir == own.direction or other_dir == 0
-    other_along = other_dir * other.speed_mps * own.direction  # its speed in my direction
-    closing = own.speed_mps - other_along
-    return Placed(other.station_id, gap, closing, TYPE_REAR_END if same_way else TYPE_HEAD_ON)
+    # A stale CAM: it may have come up to max speed x age closer; stay on the safe side.
+    widened = config.max_tram_speed_mps * age if age > config.stale_after_s else 0.0
+    paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon_m)
+    best: Placed | None = None
+    for proj in candidates:
+        other_dir = _other_direction(other, track_map, proj.track_id, proj.s_m)
+        for path in paths:
+            d0 = 0.0
+            for leg in path:
+                lo, hi = min(leg.s_from, leg.s_to), max(leg.s_from, leg.s_to)
+                if leg.track_id == proj.track_id and lo - 1e-6 <= proj.s_m <= hi + 1e-6:
+                    at = d0 + abs(proj.s_m - leg.s_from)  # its reported front, along my path
+                    if other_dir == 0:
+                        rel, speed = 0, 0.0
+                    else:
+                        rel = 1 if other_dir == leg.direction else -1  # +1: drives my way
+                        speed = rel * other.speed_mps
+                    # Propagate from the CAM's generation time to now at its speed.
+                    at += speed * age
+                    ends = (at - other.length_m, at) if rel > 0 else (at, at + other.length_m) \
+                        if rel < 0 else (at - other.length_m, at)
+                    near = min(ends) - widened
+                    if max(ends) < 0.0:
+                        break  # behind me on this path
+                    kind = TYPE_HEAD_ON if rel < 0 else TYPE_REAR_END
+                    cand = Placed(other.station_id, near, speed, kind, other_length_m=other.length_m,
+                                  widened_m=widened)
+                    if best is None or cand.gap_m < best.gap_m:
+                        best = cand
+                    break
+                d0 += leg.length_m
+        if best is not None or other_dir == 0 or other.speed_mps < 0.1:
+            continue
+        # Flank: does a path of its own join one of mine ahead?
+        my_tracks = {}
+        for path in paths:
+            d0 = 0.0
+            for leg in path:
+                my_tracks.setdefault(leg.track_id, (d0, leg))
+                d0 += leg.length_m
+        reach = other.speed_mps * 20.0 + 50.0
+        for its_path in track_map.paths_ahead(proj.track_id, proj.s_m, other_dir, reach):
+            d_other = 0.0
+            for leg in its_path:
+                if leg.track_id in my_tracks and leg.track_id != proj.track_id:
+                    d_mine, my_leg = my_tracks[leg.track_id]
+                    # the conflict point: where its path enters the shared track
+                    d_mine += abs(leg.s_from - my_leg.s_from)
+                    cand = Placed(other.station_id, d_mine, -other.speed_mps, TYPE_FLANK,
+                                  other_to_conflict_m=max(d_other - other.speed_mps * age - widened, 0.0),
+                                  other_length_m=other.length_m, widened_m=widened)
+                    if best is None or cand.gap_m < best.gap_m:
+                        best = cand
+                    break
+                d_other += leg.length_m
+    return best
+
+
+def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarray,
+                  braking_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """My front's travel from now: speed held for t_r, then the predicted braking."""
+    t_react = np.linspace(0.0, reaction_time_s, 11)
+    return (np.concatenate([t_react, reaction_time_s + braking_t[1:]]),
+            np.concatenate([speed_mps * t_react, speed_mps * reaction_time_s + braking_s[1:]]))
+
+
+def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: DecisionConfig,
+                   my_length_m: float) -> float:
+    """The least distance between my front and the other over my trajectory (flank: how far
+    short of the conflict point I stop, negative when I cannot and the other is there)."""
+    stop_s = float(my_s[-1])
+    if placed.collision_type == TYPE_FLANK:
+        short = placed.gap_m - stop_s
+        if short > 0.0:
+            return short
+        # I reach the conflict point: is the other there while I pass it?
+        v_o = abs(placed.other_speed_mps)
+        t_in = float(np.interp(placed.gap_m, my_s, my_t))
+        if stop_s > placed.gap_m + my_length_m:
+            t_out = float(np.interp(placed.gap_m + my_length_m, my_s, my_t))  # my rear clears it
+        else:
+            # I stop fouling the merge: a tram arriving later than it needs to see me and
+            # stop (t_r, then its braking) can stop itself.
+            t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
+        o_in = placed.other_to_conflict_m / v_o if v_o > 0 else math.inf
+        o_out = (placed.other_to_conflict_m + placed.other_length_m) / v_o if v_o > 0 else math.inf
+        return short if (o_in <= t_out and o_out >= t_in) else config.safety_margin_m + 1e-3
+    v_o = placed.other_speed_mps
+    if v_o >= 0.0:
+        # Ahead of me, standing or driving away at constant speed (eq. 3 when standing).
+        other = placed.gap_m + v_o * my_t
+        return float(np.min(other - my_s))
+    # Coming towards me: it keeps its speed for t_r, then brakes at the assumed rate.
+    t_r, a = config.reaction_time_s, config.other_braking_mps2
+    v = -v_o
+    t_stop_o = t_r + v / a
+    t = np.union1d(my_t, np.linspace(0.0, max(t_stop_o, float(my_t[-1])), 50))
+    travel_o = np.where(t < t_r, v * t, v * t_r + v * (np.minimum(t, t_stop_o) - t_r)
+                        - 0.5 * a * (np.minimum(t, t_stop_o) - t_r) ** 2)
+    mine = np.interp(t, my_t, my_s)  # I stay where I stopped after my last point
+    return float(np.min(placed.gap_m - travel_o - mine))
 
 
 def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: list[Other],
-           track_map: TrackMap, config: DecisionConfig) -> Decision:
-    """Judge the nearest tram ahead on my track with eq. 3."""
+           track_map: TrackMap, config: DecisionConfig,
+           braking_t: np.ndarray | None = None, braking_s: np.ndarray | None = None) -> Decision:
+    """Judge every tram that matters; the nearest conflict decides.
+
+    My trajectory is my speed held for t_r, then the predicted braking
+    (braking_t/braking_s; a constant deceleration to braking_distance_m when
+    they are not given). Warn when, at any time before we stop, my front would
+    come within d_s of the other (lookahead: one decision period of closing
+    travel more). For a standing leader this is exactly eq. 3.
+    """
     if not own.valid:
         return Decision(LEVEL_NONE, TYPE_NONE, False, f'own state not valid: {own.status}')
+    if own.branch_probability < config.min_branch_probability:
+        return Decision(LEVEL_NONE, TYPE_NONE, False,
+                        f'branch unresolved near a switch (best {own.branch_probability:.2f})')
     if not braking_valid or not math.isfinite(braking_distance_m):
         return Decision(LEVEL_NONE, TYPE_NONE, False, 'no valid braking prediction')
-    fresh = [o for o in others if own.t - o.t <= config.cam_timeout_s]
-    placed = [p for p in (place(o, own, track_map, config) for o in fresh) if p is not None]
     v = max(own.speed_mps, 0.0)
+    if braking_t is None or braking_s is None or len(braking_t) < 2:
+        t_stop = 2.0 * braking_distance_m / v if v > 0 else 0.0
+        braking_t = np.linspace(0.0, t_stop, 21)
+        braking_s = v * braking_t - 0.5 * (v / t_stop if t_stop > 0 else 0.0) * braking_t ** 2
+    my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s))
     reaction = v * config.reaction_time_s
     terms = dict(braking_distance_m=braking_distance_m, reaction_distance_m=reaction,
                  safety_margin_m=config.safety_margin_m, speed_mps=v,
                  reaction_time_s=config.reaction_time_s)
-    lost = len(others) - len(fresh)
+    horizon = float(my_s[-1]) + config.max_tram_speed_mps * 10.0 + 100.0
+    fresh, lost = [], []
+    for o in others:
+        (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
+    placed = [p for p in (place(o, own, track_map, config, horizon) for o in fresh) if p is not None]
+    lost_relevant = [o for o in lost if place(o, own, track_map, config, horizon) is not None
+                     and own.t - o.t <= config.forget_after_s]
+    if lost_relevant:
+        ids = ', '.join(str(o.station_id) for o in lost_relevant)
+        return Decision(LEVEL_NONE, TYPE_NONE, False,
+                        f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s', **terms)
     if not placed:
-        status = 'no tram ahead on my track' + (f'; {lost} tram(s) lost (no CAM)' if lost else '')
-        return Decision(LEVEL_NONE, TYPE_NONE, True, status, **terms)
-    nearest = min(placed, key=lambda p: p.gap_m)
-    lookahead = max(nearest.closing_mps, 0.0) * config.lookahead_s
-    margin = nearest.gap_m - (braking_distance_m + config.safety_margin_m + reaction + lookahead)
+        return Decision(LEVEL_NONE, TYPE_NONE, True, 'no tram on my paths ahead', **terms)
+    worst, worst_sep = None, math.inf
+    for p in placed:
+        sep = min_separation(p, my_t, my_s, config, own.length_m)
+        closing = v - p.other_speed_mps if p.collision_type != TYPE_FLANK else v
+        sep -= max(closing, 0.0) * config.lookahead_s
+        if sep < worst_sep:
+            worst, worst_sep = p, sep
+    assert worst is not None
+    closing = v - worst.other_speed_mps if worst.collision_type != TYPE_FLANK else v
+    lookahead = max(closing, 0.0) * config.lookahead_s
+    margin = worst_sep - config.safety_margin_m
     if margin <= 0.0:
         level = LEVEL_WARNING
     elif margin <= v * config.caution_time_s:
         level = LEVEL_CAUTION
     else:
         level = LEVEL_NONE
-    ttc = nearest.gap_m / nearest.closing_mps if nearest.closing_mps > 0.0 else math.inf
-    return Decision(level, nearest.collision_type, True, '', nearest.station_id, nearest.gap_m,
+    ttc = worst.gap_m / closing if closing > 0.0 else math.inf
+    status = f'stale CAM: widened {worst.widened_m:.0f} m' if worst.widened_m > 0 else ''
+    return Decision(level, worst.collision_type, True, status, worst.station_id, worst.gap_m,
                     lookahead_distance_m=lookahead, margin_m=margin,
                     time_to_collision_s=max(ttc, 0.0), **terms)
+
+
+class WarningLatch:
+    """A warning held for hold_s and released only when the margin is back above release_m.
+
+    So it does not flicker on the noise of the estimate: the driver hears one
+    warning, and it ends when the risk has clearly gone.
+    """
+
+    def __init__(self, hold_s: float = 2.0, release_m: float = 3.0) -> None:
+        self.hold_s = hold_s
+        self.release_m = release_m
+        self.since: float | None = None
+        self.latched: Decision | None = None
+
+    def apply(self, t: float, d: Decision) -> Decision:
+        if not d.judged:
+            return d  # degraded is reported as it is, never hidden by a latched level
+        if d.level == LEVEL_WARNING:
+            self.since, self.latched = t, d
+            return d
+        if self.latched is not None:
+            # A tram at rest short of the other is no longer at risk, however close:
+            # the warning has done its job.
+            standing = d.speed_mps < 0.1 and math.isfinite(d.margin_m) and d.margin_m > 0.0
+            held = self.since is not None and t - self.since < self.hold_s
+            close = not math.isfinite(d.margin_m) or d.margin_m < self.release_m
+            if not standing and (held or (close and d.other_station_id == self.latched.other_station_id)):
+                return replace(d, level=LEVEL_WARNING, status=(d.status + '; ' if d.status else '')
+                               + 'warning held')
+            self.latched = None
+        return d

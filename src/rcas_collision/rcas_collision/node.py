@@ -10,12 +10,24 @@ Publishes:   collision/warning   rcas_msgs/CollisionWarning, one per prediction
 
 from __future__ import annotations
 
+import math
 from collections import Counter, OrderedDict
+
+import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
-from rcas_collision.decision import LEVEL_WARNING, Decision, DecisionConfig, Other, Own, decide
+from rcas_collision.decision import (
+    LEVEL_NONE,
+    LEVEL_WARNING,
+    Decision,
+    DecisionConfig,
+    Other,
+    Own,
+    WarningLatch,
+    decide,
+)
 from rcas_common import ros
 from rcas_common.track_map import TrackMap, default_map_path
 from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
@@ -30,15 +42,36 @@ class CollisionNode(Node):
             'safety_margin_m': (0.0, ros.float_param('d_s, safety margin', 0.0, 100.0)),
             'caution_time_s': (2.0, ros.float_param('CAUTION below this margin in s of travel', 0.1, 30.0)),
             'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
-            'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost', 0.5, 60.0)),
+            'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost (degraded while it matters)',
+                                                   0.5, 60.0)),
+            'stale_after_s': (1.5, ros.float_param('Older CAMs are widened by max speed x age', 0.1, 30.0)),
+            'max_tram_speed_mps': (80.0 / 3.6, ros.float_param('For widening stale CAMs', 1.0, 50.0)),
+            'other_braking_mps2': (1.0, ros.float_param('Head-on: the other brakes this hard after t_r',
+                                                        0.1, 5.0)),
+            'min_branch_probability': (0.9, ros.float_param('Below: branch unresolved, degraded', 0.0, 1.0)),
+            'vehicle_length_m': (15.1, ros.float_param('My tram length (flank: my rear clears the merge)',
+                                                       2.0, 102.3)),
+            'warning_hold_s': (2.0, ros.float_param('A warning stays at least this long', 0.0, 30.0)),
+            'release_margin_m': (3.0, ros.float_param('... and until the margin is above this', 0.0, 100.0)),
+            'input_timeout_s': (0.5, ros.float_param('No estimate or prediction for longer: degraded',
+                                                     0.1, 10.0)),
             'lookahead_s': (0.1, ros.float_param('Decision period looked ahead (0: eq. 3 exactly)', 0.0, 2.0)),
             'use_upper_bound': (False, ros.plain_param(
                 "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
             'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
         })
         self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
-        self.config = DecisionConfig(p['reaction_time_s'], p['safety_margin_m'], p['caution_time_s'],
-                                     p['max_lateral_m'], p['cam_timeout_s'], p['lookahead_s'])
+        self.config = DecisionConfig(
+            reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
+            caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
+            cam_timeout_s=p['cam_timeout_s'], lookahead_s=p['lookahead_s'],
+            stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
+            max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
+            min_branch_probability=p['min_branch_probability'])
+        self.length_m = p['vehicle_length_m']
+        self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
+        self.input_timeout_s = p['input_timeout_s']
+        self.last_input_t: float | None = None
         self.denm_validity_s = p['denm_validity_s']
         self.use_upper_bound = bool(p['use_upper_bound'])
         self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
@@ -55,6 +88,7 @@ class CollisionNode(Node):
                                  ros.STATE_QOS)
         self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.STATE_QOS)
         self.create_timer(1.0, self.on_diagnostics)
+        self.create_timer(self.input_timeout_s / 2.0, self.on_watchdog)
 
     def on_state(self, state: TramState) -> None:
         key = (state.header.stamp.sec, state.header.stamp.nanosec)
@@ -86,9 +120,16 @@ class CollisionNode(Node):
 
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
-                  state.direction or 1, state.valid, state.status)
+                  state.direction or 1, state.valid, state.status,
+                  state.branch_probability if state.hypotheses else 1.0, self.length_m)
         d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
-        d = decide(own, d_br, pred.valid, list(self.others.values()), self.map, self.config)
+        t_br = np.array([p.t_s for p in pred.trajectory])
+        s_br = np.array([p.s_m for p in pred.trajectory])
+        if self.use_upper_bound and pred.valid and len(s_br) and s_br[-1] > 0:
+            s_br = s_br * (d_br / s_br[-1])  # the bound's distance, the predicted shape
+        d = decide(own, d_br, pred.valid, list(self.others.values()), self.map, self.config, t_br, s_br)
+        d = self.latch.apply(own.t, d)
+        self.last_input_t = self.get_clock().now().nanoseconds * 1e-9
         self.last = d
         self.counts['decisions'] += 1
         if not d.judged:
@@ -125,6 +166,22 @@ class CollisionNode(Node):
         req.validity_duration_s = self.denm_validity_s
         self.denm_pub.publish(req)
         self.warning_active = warning
+
+    def on_watchdog(self) -> None:
+        """Fail loud: without fresh estimates the decision says it cannot judge."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.last_input_t is None or now - self.last_input_t <= self.input_timeout_s:
+            return
+        msg = CollisionWarning()
+        msg.header.stamp = ros.to_stamp(now)
+        msg.judged = False
+        msg.status = f'no estimate or braking prediction for {now - self.last_input_t:.1f} s'
+        msg.gap_m = msg.braking_distance_m = msg.reaction_distance_m = msg.margin_m = math.nan
+        msg.time_to_collision_s = math.inf
+        self.last = Decision(LEVEL_NONE, 0, False, msg.status)
+        self.counts['input timeouts'] += 1
+        self.get_logger().warning(f'degraded: {msg.status}', throttle_duration_sec=1.0)
+        self.pub.publish(msg)
 
     def on_diagnostics(self) -> None:
         d = self.last

@@ -11,6 +11,7 @@ from rcas_collision.decision import (
     LEVEL_CAUTION,
     LEVEL_NONE,
     LEVEL_WARNING,
+    TYPE_FLANK,
     TYPE_HEAD_ON,
     TYPE_REAR_END,
     DecisionConfig,
@@ -103,9 +104,52 @@ def test_moving_leader_propagated_from_cam_generation_time(depot):
     assert d.gap_m == pytest.approx(605.0 - 15.1 - 500.0, abs=0.01)
 
 
-def test_lost_tram_is_reported(depot):
+def test_lost_tram_that_matters_degrades_the_decision(depot):
+    # no CAM for 10 s from a tram on my path: the safe state is "cannot judge", never silence
     d = decide(own(t=110.0), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
-    assert d.judged and d.other_station_id == 0 and 'lost' in d.status
+    assert not d.judged and 'tram 2 lost' in d.status
+    # a lost tram on another track does not
+    d = decide(own(t=110.0), 29.0, True, [other_at(depot, 600.0, t=100.0, lateral=4.0)], depot, CFG)
+    assert d.judged
+
+
+def test_stale_cam_is_widened_towards_me(depot):
+    fresh = decide(own(t=100.0), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
+    stale = decide(own(t=102.0), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
+    assert stale.gap_m == pytest.approx(fresh.gap_m - CFG.max_tram_speed_mps * 2.0, abs=0.01)
+    assert 'stale CAM' in stale.status
+
+
+def test_standing_leader_is_exactly_eq3_with_a_real_braking_trajectory(depot):
+    from rcas_braking.model import TramType, predict_braking
+    from rcas_braking.node import default_tram_type_file
+
+    tram = TramType.from_yaml(default_tram_type_file())
+    v = 40 / 3.6
+    traj = predict_braking(v, tram)
+    trigger = traj.stopping_distance_m + v * 1.0
+    gap = 600.0 - 15.1 - 500.0
+    for s_me in (500.0 + gap - trigger - 0.05, 500.0 + gap - trigger + 0.05):
+        d = decide(Own(100.0, 'depot_1', s_me, v, 1, True), traj.stopping_distance_m, True,
+                   [other_at(depot, 600.0)], depot, CFG, traj.t, traj.s)
+        eq3 = d.gap_m - (traj.stopping_distance_m + v * 1.0)
+        assert d.margin_m == pytest.approx(eq3, abs=1e-6)
+        assert (d.level == LEVEL_WARNING) == (eq3 <= 0.0)
+
+
+def test_moving_leader_needs_less_room_than_a_standing_one(depot):
+    # 10 m/s behind a leader at 6 m/s, 35 m ahead: d_br + v t_r = 39 m > 35 m, but it drives away
+    standing = decide(own(), 29.0, True, [other_at(depot, 550.1)], depot, CFG)
+    moving = decide(own(), 29.0, True, [other_at(depot, 550.1, speed=6.0)], depot, CFG)
+    assert standing.level == LEVEL_WARNING
+    assert moving.level != LEVEL_WARNING and moving.margin_m > 0.0
+    assert moving.time_to_collision_s == pytest.approx(moving.gap_m / 4.0, rel=1e-6)
+
+
+def test_branch_unresolved_degrades(depot):
+    o = Own(100.0, 'depot_1', 500.0, 10.0, 1, True, '', branch_probability=0.6)
+    d = decide(o, 29.0, True, [other_at(depot, 600.0)], depot, CFG)
+    assert not d.judged and 'branch unresolved' in d.status
 
 
 def test_cannot_judge_from_an_invalid_state_or_prediction(depot):
@@ -120,3 +164,58 @@ def test_config_validation():
         DecisionConfig(reaction_time_s=0.0)
     with pytest.raises(DecisionError, match='safety_margin_m'):
         DecisionConfig(safety_margin_m=-1.0)
+
+
+# -- on the small network: switch, merge, parallel track ---------------------------------
+
+@pytest.fixture(scope='module')
+def net() -> TrackMap:
+    return TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+
+
+def cam_on(net, track, s, direction, speed, sid=7, t=100.0):
+    p = net.point_at(track, s)
+    heading = p.heading_deg if direction > 0 else (p.heading_deg + 180.0) % 360.0
+    return Other(sid, t, p.latitude_deg, p.longitude_deg, heading, speed, 15.1)
+
+
+def test_leader_beyond_the_switch_is_on_my_path(net):
+    me = Own(100.0, 'approach', 260.0, 10.0, 1, True)
+    d = decide(me, 29.0, True, [cam_on(net, 'diverging', 20.0, 1, 0.0)], net, CFG)
+    assert d.collision_type == TYPE_REAR_END and d.gap_m == pytest.approx(40.0 + 20.0 - 15.1, abs=0.5)
+    assert d.level != LEVEL_NONE
+
+
+def test_parallel_track_never_warns_however_close(net):
+    me = Own(100.0, 'approach', 200.0, 10.0, 1, True)
+    for s, speed, direction in ((205.0, 0.0, 1), (220.0, 8.0, -1), (210.0, 10.0, 1)):
+        d = decide(me, 29.0, True, [cam_on(net, 'parallel', s, direction, speed)], net, CFG)
+        assert d.judged and d.level == LEVEL_NONE and d.other_station_id == 0
+
+
+def test_flank_at_a_merging_switch(net):
+    # I drive 'straight' back towards the toe; the other comes down 'diverging' towards the
+    # same toe: both paths join 'approach' there (a merge, from my side a trailing switch).
+    me = Own(100.0, 'straight', 40.0, 10.0, -1, True)
+    other = cam_on(net, 'diverging', 45.0, -1, 10.0)  # at the toe 4.5-6.0 s from now
+    d = decide(me, 35.0, True, [other], net, CFG)
+    assert d.collision_type == TYPE_FLANK and d.gap_m == pytest.approx(40.0, abs=0.5)
+    assert d.level == LEVEL_WARNING  # 45 m to stop, 40 m to the toe (at 4.9 s): it is there
+    assert decide(me, 29.0, True, [other], net, CFG).level != LEVEL_WARNING  # I stop 1 m short
+    far = cam_on(net, 'diverging', 140.0, -1, 5.0)  # it reaches the toe long after I passed
+    assert decide(me, 35.0, True, [far], net, CFG).level != LEVEL_WARNING
+
+
+def test_warning_latch_holds_and_releases_with_hysteresis():
+    from rcas_collision.decision import Decision, WarningLatch
+
+    def d(level, margin, speed=10.0):
+        return Decision(level, TYPE_REAR_END, True, '', 2, 50.0, speed_mps=speed, margin_m=margin)
+
+    latch = WarningLatch(hold_s=2.0, release_m=3.0)
+    assert latch.apply(0.0, d(LEVEL_WARNING, -0.5)).level == LEVEL_WARNING
+    assert latch.apply(0.5, d(LEVEL_NONE, 0.5)).level == LEVEL_WARNING      # held (hold time)
+    assert latch.apply(2.5, d(LEVEL_CAUTION, 2.0)).level == LEVEL_WARNING   # held (hysteresis)
+    assert latch.apply(3.0, d(LEVEL_NONE, 5.0)).level == LEVEL_NONE         # released
+    assert latch.apply(3.1, d(LEVEL_WARNING, -0.1)).level == LEVEL_WARNING
+    assert latch.apply(3.2, d(LEVEL_NONE, 1.0, speed=0.0)).level == LEVEL_NONE  # at rest, short of it

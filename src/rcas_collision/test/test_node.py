@@ -64,10 +64,15 @@ def test_warning_denm_and_degraded():
         assert w.braking_distance_m == 30.0 and w.reaction_distance_m == pytest.approx(10.0)
         assert spin_until(ex, lambda: requests and requests[-1].active)
         assert requests[-1].cause_code == 97 and requests[-1].sub_cause_code == 1
-        w = tick(t0 + 0.3, 550.0, 0.0, 0.0)     # stopped: the risk clears, the DENM is cancelled
+        w = tick(t0 + 0.3, 550.0, 8.0, 20.0)    # braking, the margin back a little: held
+        assert w.level == CollisionWarning.LEVEL_WARNING and 'held' in w.status
+        cam.header.stamp = ros.to_stamp(t0 + 2.4)  # a fresh CAM (an old one would be widened)
+        cam_pub.publish(cam)
+        assert spin_until(ex, lambda: node.others[2].t == pytest.approx(t0 + 2.4))
+        w = tick(t0 + 2.5, 550.0, 0.0, 0.0)     # stopped short of it: released, DENM cancelled
         assert w.level != CollisionWarning.LEVEL_WARNING
         assert spin_until(ex, lambda: not requests[-1].active)
-        w = tick(t0 + 0.4, 550.0, 5.0, 5.0, valid=False)
+        w = tick(t0 + 2.6, 550.0, 5.0, 5.0, valid=False)
         assert not w.judged and 'own state not valid' in w.status
 
         def degraded():

@@ -1,0 +1,62 @@
+"""The driver alert: a high-pitch tone, as in the paper's field tests (pure: samples and WAV)."""
+
+from __future__ import annotations
+
+import math
+import wave
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Tone:
+    """Beeps of one frequency: `beeps` of `beep_s` separated by `gap_s`."""
+
+    frequency_hz: float = 2800.0   # high pitch, well inside a cab speaker's band
+    beep_s: float = 0.15
+    gap_s: float = 0.08
+    beeps: int = 3
+    amplitude: float = 0.6
+    sample_rate_hz: int = 16000
+
+    @property
+    def duration_s(self) -> float:
+        return self.beeps * self.beep_s + (self.beeps - 1) * self.gap_s
+
+
+WARNING_TONE = Tone()
+DEGRADED_TONE = Tone(frequency_hz=700.0, beep_s=0.4, gap_s=0.4, beeps=2)  # low: "system cannot judge"
+
+
+def samples(tone: Tone) -> np.ndarray:
+    """int16 samples; each beep ramps in and out over 5 ms (no clicks)."""
+    n_beep = int(round(tone.beep_s * tone.sample_rate_hz))
+    n_gap = int(round(tone.gap_s * tone.sample_rate_hz))
+    t = np.arange(n_beep) / tone.sample_rate_hz
+    ramp = np.minimum(1.0, np.minimum(t, tone.beep_s - t) / 0.005)
+    beep = tone.amplitude * ramp * np.sin(2.0 * math.pi * tone.frequency_hz * t)
+    parts = []
+    for k in range(tone.beeps):
+        parts.append(beep)
+        if k + 1 < tone.beeps:
+            parts.append(np.zeros(n_gap))
+    return np.round(np.concatenate(parts) * 32767).astype(np.int16)
+
+
+def write_wav(tone: Tone, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with wave.open(str(path), 'wb') as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(tone.sample_rate_hz)
+        w.writeframes(samples(tone).tobytes())
+    return path
+
+
+def dominant_frequency(data: np.ndarray, sample_rate_hz: int) -> float:
+    """The strongest frequency of a signal (for checking what was written)."""
+    spectrum = np.abs(np.fft.rfft(data.astype(float) * np.hanning(len(data))))
+    return float(np.fft.rfftfreq(len(data), 1.0 / sample_rate_hz)[int(np.argmax(spectrum))])

@@ -1,0 +1,58 @@
+"""The driver alert: the tone's frequency and duration from its samples; the node writes it."""
+
+from __future__ import annotations
+
+import math
+import wave
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, dominant_frequency, samples
+from rcas_collision.alert_node import DriverAlertNode
+from rcas_common import ros
+from rcas_common.testing import ros_context, spin_until
+from rcas_msgs.msg import CollisionWarning
+
+
+def test_tone_frequency_and_duration_from_the_samples():
+    data = samples(WARNING_TONE)
+    assert len(data) / WARNING_TONE.sample_rate_hz == pytest.approx(WARNING_TONE.duration_s, abs=1e-3)
+    assert dominant_frequency(data, WARNING_TONE.sample_rate_hz) == pytest.approx(2800.0, rel=0.01)
+    assert np.abs(data).max() <= 32767 * 0.61
+    # three beeps: the silent gaps between them
+    loud = np.abs(data) > 1000
+    edges = np.count_nonzero(np.diff(loud.astype(int)) == 1)
+    assert edges >= 3
+    assert dominant_frequency(samples(DEGRADED_TONE), DEGRADED_TONE.sample_rate_hz) == pytest.approx(700.0, rel=0.01)
+
+
+def test_node_writes_the_tone_on_a_new_warning_and_on_degraded(tmp_path):
+    with ros_context() as ctx:
+        node = DriverAlertNode(context=ctx, namespace='/t_alert', parameter_overrides=[
+            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False)])
+        probe = Node('probe', context=ctx)
+        pub = probe.create_publisher(CollisionWarning, '/t_alert/collision/warning', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for k, (level, judged) in enumerate([(0, True), (2, True), (2, True), (0, True), (0, False), (0, False)]):
+            w = CollisionWarning()
+            w.header.stamp = ros.to_stamp(100.0 + k)
+            w.level, w.judged, w.gap_m = level, judged, 30.0
+            pub.publish(w)
+        assert spin_until(ex, lambda: len(node.alerts) == 2)
+        warning, degraded = node.alerts
+        assert warning.name.startswith('warning_') and degraded.name.startswith('degraded_')
+        with wave.open(str(warning)) as f:
+            data = np.frombuffer(f.readframes(f.getnframes()), dtype=np.int16)
+            assert f.getframerate() == 16000
+            assert len(data) / 16000 == pytest.approx(WARNING_TONE.duration_s, abs=1e-3)
+            assert dominant_frequency(data, 16000) == pytest.approx(2800.0, rel=0.01)
+        assert math.isclose(len(list(tmp_path.glob('*.wav'))), 2)
+        node.destroy_node()
+        probe.destroy_node()
