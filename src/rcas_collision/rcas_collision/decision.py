@@ -146,7 +146,7 @@ def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: floa
 
 
 def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
-          horizon_m: float = 400.0) -> Placed | None:
+          horizon_m: float = 400.0, paths: list | None = None) -> Placed | None:
     """Where the other tram is relative to me on the track graph, or None when it cannot matter.
 
     It matters when it stands or drives on one of my paths ahead (rear-end if it
@@ -161,7 +161,8 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
     age = max(own.t - other.t, 0.0)
     # A stale CAM: it may have come up to max speed x age closer; stay on the safe side.
     widened = config.max_tram_speed_mps * age if age > config.stale_after_s else 0.0
-    paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon_m)
+    if paths is None:
+        paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon_m)
     best: Placed | None = None
     for proj in candidates:
         other_dir = _other_direction(other, track_map, proj.track_id, proj.s_m)
@@ -294,9 +295,10 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     fresh, lost = [], []
     for o in others:
         (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
-    placed = [p for p in (place(o, own, track_map, config, horizon) for o in fresh) if p is not None]
-    lost_relevant = [o for o in lost if place(o, own, track_map, config, horizon) is not None
-                     and own.t - o.t <= config.forget_after_s]
+    paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon)  # once per tick
+    placed = [p for p in (place(o, own, track_map, config, horizon, paths) for o in fresh) if p is not None]
+    lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
+                     and place(o, own, track_map, config, horizon, paths) is not None]
     if lost_relevant:
         ids = ', '.join(str(o.station_id) for o in lost_relevant)
         return Decision(LEVEL_NONE, TYPE_NONE, False,
