@@ -102,6 +102,7 @@ class Other:
     heading_deg: float  # NaN: unavailable
     speed_mps: float
     length_m: float
+    accel_mps2: float = 0.0  # its longitudinal acceleration from the CAM (braking < 0)
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,7 @@ class Placed:
     other_to_conflict_m: float = math.nan  # flank: its front to the conflict point
     other_length_m: float = 0.0
     widened_m: float = 0.0   # how far a stale CAM moved it towards me
+    other_accel_mps2: float = 0.0  # along its own motion: < 0 it is braking
 
 
 def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: float) -> int:
@@ -172,13 +174,18 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                 lo, hi = min(leg.s_from, leg.s_to), max(leg.s_from, leg.s_to)
                 if leg.track_id == proj.track_id and lo - 1e-6 <= proj.s_m <= hi + 1e-6:
                     at = d0 + abs(proj.s_m - leg.s_from)  # its reported front, along my path
+                    # Propagate from the CAM's generation time to now: at its speed, or
+                    # braking to a stop when its CAM says it decelerates.
+                    a_o = min(other.accel_mps2, 0.0) if math.isfinite(other.accel_mps2) else 0.0
+                    v_now = max(other.speed_mps + a_o * age, 0.0)
+                    travel = (other.speed_mps * age + 0.5 * a_o * age * age if v_now > 0.0 else
+                              (other.speed_mps ** 2 / (-2.0 * a_o) if a_o < 0.0 else other.speed_mps * age))
                     if other_dir == 0:
                         rel, speed = 0, 0.0
                     else:
                         rel = 1 if other_dir == leg.direction else -1  # +1: drives my way
-                        speed = rel * other.speed_mps
-                    # Propagate from the CAM's generation time to now at its speed.
-                    at += speed * age
+                        speed = rel * v_now
+                        at += rel * travel
                     ends = (at - other.length_m, at) if rel > 0 else (at, at + other.length_m) \
                         if rel < 0 else (at - other.length_m, at)
                     near = min(ends) - widened
@@ -186,7 +193,8 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                         break  # behind me on this path
                     kind = TYPE_HEAD_ON if rel < 0 else TYPE_REAR_END
                     cand = Placed(other.station_id, near, speed, kind, other_length_m=other.length_m,
-                                  widened_m=widened)
+                                  widened_m=widened, other_accel_mps2=min(other.accel_mps2, 0.0)
+                                  if math.isfinite(other.accel_mps2) else 0.0)
                     if best is None or cand.gap_m < best.gap_m:
                         best = cand
                     break
@@ -249,7 +257,15 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
         return short if (o_in <= t_out and o_out >= t_in) else config.safety_margin_m + 1e-3
     v_o = placed.other_speed_mps
     if v_o >= 0.0:
-        # Ahead of me, standing or driving away at constant speed (eq. 3 when standing).
+        # Ahead of me, standing or driving away: at constant speed, or braking to a stop
+        # when its CAM says it decelerates (eq. 3 when it stands).
+        a_o = placed.other_accel_mps2
+        if a_o < 0.0 and v_o > 0.0:
+            t_stop = v_o / -a_o
+            t = np.union1d(my_t, np.linspace(0.0, max(t_stop, float(my_t[-1])), 40))
+            tc = np.minimum(t, t_stop)
+            other = placed.gap_m + v_o * tc + 0.5 * a_o * tc * tc
+            return float(np.min(other - np.interp(t, my_t, my_s)))
         other = placed.gap_m + v_o * my_t
         return float(np.min(other - my_s))
     # Coming towards me: it keeps its speed for t_r, then brakes at the assumed rate.

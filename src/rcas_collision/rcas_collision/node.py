@@ -102,7 +102,7 @@ class CollisionNode(Node):
     def on_cam(self, cam: Cam) -> None:
         self.others[cam.station_id] = Other(
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
-            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m)
+            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2)
 
     def on_prediction(self, pred: BrakingPrediction) -> None:
         key = (pred.header.stamp.sec, pred.header.stamp.nanosec)
