@@ -2,7 +2,7 @@
 
     rcas_fieldtests [--bags bags] [--out out/fieldtests]
 
-For each bundled run it replays the bag through one tram's four nodes
+For each bundled run it replays the bag through one tram's nodes
 (deterministic, in-process), writes the output bag, prints the results beside
 the paper's Table II and writes a PNG like the paper's Fig. 6.
 """

@@ -53,7 +53,7 @@ def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,
 
 def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | None = None,
                  use_sim_time: bool = False, overrides: dict[str, Sequence[str]] | None = None) -> list[Any]:
-    """Create the four nodes of one tram in a context (for one executor).
+    """Create the nodes of one tram in a context (for one executor).
 
     Args:
         context: The rclpy context the nodes belong to.
