@@ -44,6 +44,8 @@ class Outcome:
     degraded_s: float = 0.0
     last_judged: bool = True
     levels: list[int] = field(default_factory=list)
+    # per 100 ms tick: (t, my track, s, v, a, other's track, s, direction, v, a, CAM sent)
+    trace: list[tuple] = field(default_factory=list)
 
 
 def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str, float, int, float, float]:
@@ -76,7 +78,8 @@ def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
     while t < c.duration_s and (v_me > 0.0 or t < 1.0):
         tid, s, direction, x, y = _position(track_map, c.my_path, d_me)
         otid, os_, odir, ox, oy = _position(track_map, c.other_path, d_o)
-        if t < c.cams_stop_at_s and (last_cam is None or t - last_cam.t >= c.cam_period_s - 1e-9):
+        cam_sent = t < c.cams_stop_at_s and (last_cam is None or t - last_cam.t >= c.cam_period_s - 1e-9)
+        if cam_sent:
             p = track_map.point_at(otid, os_)
             heading = p.heading_deg if odir > 0 else (p.heading_deg + 180.0) % 360.0
             braking = t >= brake_o_at and v_o > 0.0
@@ -99,6 +102,11 @@ def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
                     brake_o_at = min(brake_o_at, t + config.reaction_time_s)
         # the gap: distance between the two fronts less the leading tram's length
         out.min_gap_m = min(out.min_gap_m, math.hypot(ox - x, oy - y) - (length_m if not c.other_reacts_to_denm else 0.0))
+        a_me = 0.0
+        if t >= brake_me_at - 1e-9 and v_me > 0.0:
+            a_me = quasi_static_accel(v_me, torque_after(t - brake_me_at, 0.0, tram.brake_torque_nm, tram), tram)
+        a_o = -c.other_decel_mps2 if t >= brake_o_at and v_o > 0.0 else 0.0
+        out.trace.append((t, tid, s, v_me, a_me, otid, os_, odir, v_o, a_o, cam_sent))
         # motion, in 10 ms steps between the 100 ms decisions
         for k in range(10):
             tk, h = t + k * dt / 10, dt / 10
@@ -113,3 +121,69 @@ def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
             d_o += 0.5 * (v0 + v_o) * h
         t = round(t + dt, 6)
     return out
+
+
+def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
+                       start_unix_s: float = 1_591_000_000.0, namespace: str = '/tram_1',
+                       antenna_offset_m: float = 2.0, length_m: float = 15.1):
+    """The follower's sensors and the other's CAMs of a closed-loop run, as a rosbag2 (MCAP).
+
+    The recorded driver braked t_r after the decision warned on the *true* states; a
+    replay shows whether the graph, on noisy sensors, warns as early.
+    """
+    import numpy as np
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
+
+    from rcas_bringup.bags import write_bag
+    from rcas_common import ros
+    from rcas_msgs.msg import Cam, GroundTruth
+    from rcas_v2x_bridge.its import generation_delta_time
+
+    rng = np.random.default_rng(seed)
+    msgs = []
+    warned = False
+    for k, (t, tid, s, v, a, otid, os_, odir, v_o, a_o, cam_sent) in enumerate(out.trace):
+        stamp = ros.to_stamp(start_unix_s + t)
+        ns = int(round((start_unix_s + t) * 1e9))
+        x, y, _ = track_map.xy_at(tid, s - antenna_offset_m)
+        lat, lon = track_map.to_latlon(x + rng.normal(0, 5.0), y + rng.normal(0, 5.0))
+        fix = NavSatFix()
+        fix.header.stamp, fix.header.frame_id = stamp, 'gnss'
+        fix.status.status = NavSatStatus.STATUS_FIX
+        fix.latitude, fix.longitude = lat, lon
+        msgs.append((f'{namespace}/gnss/fix', ns, fix))
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.linear_acceleration.x = float(a + rng.normal(0, 0.3))
+        msgs.append((f'{namespace}/imu/data', ns, imu))
+        if k % 5 == 0:
+            tw = TwistStamped()
+            tw.header.stamp = stamp
+            tw.twist.linear.x = 0.0 if v == 0.0 else float(max(v + rng.normal(0, 0.5), 0.0))
+            msgs.append((f'{namespace}/tacho/twist', ns, tw))
+        if cam_sent:
+            p = track_map.point_at(otid, os_)
+            cam = Cam()
+            cam.header.stamp = stamp
+            cam.station_id, cam.station_type = 1002, Cam.STATION_TYPE_TRAM
+            cam.generation_delta_time = generation_delta_time(start_unix_s + t)
+            cam.latitude_deg, cam.longitude_deg = p.latitude_deg, p.longitude_deg
+            cam.heading_deg = p.heading_deg if odir > 0 else (p.heading_deg + 180.0) % 360.0
+            cam.speed_mps, cam.longitudinal_acceleration_mps2 = float(v_o), float(a_o)
+            cam.vehicle_length_m, cam.vehicle_width_m = length_m, 2.48
+            cam.position_confidence_m = cam.speed_confidence_mps = 0.5
+            cam.altitude_m = math.nan
+            msgs.append(('/its_g5/cam', ns + 1_000_000, cam))
+        warned = warned or out.levels[k] == LEVEL_WARNING
+        gt = GroundTruth()
+        gt.header.stamp = stamp
+        gt.track_id, gt.s_m, gt.speed_mps, gt.acceleration_mps2 = tid, float(s), float(v), float(a)
+        ox, oy, _ = track_map.xy_at(otid, os_)
+        mx, my, _ = track_map.xy_at(tid, s)
+        gt.gap_m = float(math.hypot(ox - mx, oy - my) - length_m)
+        gt.warning_condition = warned
+        gt.braking = a < 0.0
+        msgs.append((f'{namespace}/truth/state', ns, gt))
+    msgs.sort(key=lambda m: m[1])
+    return write_bag(path, msgs)
