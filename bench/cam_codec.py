@@ -1,0 +1,37 @@
+"""Cost of the CAM codec (pycrate UPER), measured in one run.
+
+    . scripts/env.sh && python bench/cam_codec.py [--n 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+from rcas_v2x_bridge.cam_codec import CamFields, decode_cam, encode_cam
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--n', type=int, default=2000)
+    ns = parser.parse_args()
+    f = CamFields(1001, 11, 12345, 49.8193888, 18.2516073, 230.0, 1.6, 72.0, 2.0, 10.83, 0.4,
+                  'forward', 15.1, 2.48, -2.2, 'publicTransport')
+    data = encode_cam(f)
+    enc, dec = [], []
+    for _ in range(ns.n):
+        t0 = time.perf_counter()
+        encode_cam(f)
+        t1 = time.perf_counter()
+        decode_cam(data)
+        t2 = time.perf_counter()
+        enc.append(t1 - t0)
+        dec.append(t2 - t1)
+    e, d = statistics.median(enc), statistics.median(dec)
+    print(f'CAM of {len(data)} bytes: encode {e * 1e6:.0f} us, decode {d * 1e6:.0f} us (medians of {ns.n}); '
+          f'decoding 1000 CAMs/s takes {d * 1000 * 100:.1f} % of one core')
+
+
+if __name__ == '__main__':
+    main()
