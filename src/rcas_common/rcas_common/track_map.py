@@ -414,12 +414,15 @@ class TrackMap:
         (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
         return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
 
-    def point_at(self, track_id: str, s_m: float) -> TrackPoint:
-        """WGS84 position, heading and altitude at s along a track."""
+    def point_at(self, track_id: str, s_m: float, direction: int = 1) -> TrackPoint:
+        """WGS84 position, heading and altitude at s along a track.
+
+        The heading is that of driving in `direction` (+1: towards increasing s).
+        """
         t = self._track(track_id)
         x, y, i = self.xy_at(track_id, s_m)
         lat, lon = self.to_latlon(x, y)
-        heading = float(t.heading[i])
+        heading = float(t.heading[i]) if direction > 0 else (float(t.heading[i]) + 180.0) % 360.0
         alt = math.nan
         if t.altitude is not None:
             alt = float(np.interp(min(max(s_m, 0.0), t.length_m), t.s, t.altitude))

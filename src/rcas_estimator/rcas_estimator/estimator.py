@@ -222,8 +222,7 @@ class TrackEstimator:
         st = kalman.predict(self.state, max(t, self.state.t), self.config.filter)
         track = self.map.tracks[self.track_id]
         s = st.s
-        point = self.map.point_at(self.track_id, s)
-        heading = point.heading_deg if self.config.direction > 0 else (point.heading_deg + 180.0) % 360.0
+        point = self.map.point_at(self.track_id, s, self.config.direction)
         std = math.sqrt(max(st.P[0, 0], 0.0))
         problems = []
         if std > self.config.max_position_std_m:
@@ -237,5 +236,5 @@ class TrackEstimator:
             t=st.t, track_id=self.track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
             covariance=tuple(float(c) for c in np.asarray(st.P).ravel()),
             latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
-            heading_deg=heading, direction=self.config.direction,
+            heading_deg=point.heading_deg, direction=self.config.direction,
             valid=not problems, status=status)

@@ -376,8 +376,7 @@ class NetworkEstimator(TrackEstimator):
         st = kalman.predict(h.state, max(t, h.state.t), self.config.filter)
         track_id, s, direction = h.place(st.s)
         self.track_id = track_id
-        point = self.map.point_at(track_id, s)
-        heading = point.heading_deg if direction > 0 else (point.heading_deg + 180.0) % 360.0
+        point = self.map.point_at(track_id, s, direction)
         std = math.sqrt(max(st.P[0, 0], 0.0))
         problems = []
         if std > self.config.max_position_std_m:
@@ -392,7 +391,7 @@ class NetworkEstimator(TrackEstimator):
             t=st.t, track_id=track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
             covariance=tuple(float(c) for c in np.asarray(st.P).ravel()),
             latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
-            heading_deg=heading, direction=direction, valid=not problems,
+            heading_deg=point.heading_deg, direction=direction, valid=not problems,
             status='; '.join(problems + notes), branch_probability=share,
             hypotheses=len(self.hyps))
 

@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from rcas_common.track_map import heading_difference_deg
+
 # Unix time of 2004-01-01T00:00:00 UTC and the leap seconds inserted since then.
 ITS_EPOCH_UNIX_S = 1_072_915_200
 LEAP_SECONDS_UNIX_S = (
@@ -80,7 +82,7 @@ def cam_due(state: CamGenState, t: float, now: Kinematics,
         return True, CamGenState(t, now, rules.t_gen_cam_max_s, 0)
     if elapsed < rules.t_gen_cam_min_s - 1e-9:
         return False, state
-    dh = abs((now.heading_deg - state.last.heading_deg + 180.0) % 360.0 - 180.0)
+    dh = heading_difference_deg(now.heading_deg, state.last.heading_deg)
     dynamic = (
         (math.isfinite(dh) and dh > rules.heading_delta_deg)
         or math.hypot(now.x_m - state.last.x_m, now.y_m - state.last.y_m) > rules.position_delta_m
