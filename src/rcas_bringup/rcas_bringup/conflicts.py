@@ -80,10 +80,9 @@ def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
         otid, os_, odir, ox, oy = _position(track_map, c.other_path, d_o)
         cam_sent = t < c.cams_stop_at_s and (last_cam is None or t - last_cam.t >= c.cam_period_s - 1e-9)
         if cam_sent:
-            p = track_map.point_at(otid, os_)
-            heading = p.heading_deg if odir > 0 else (p.heading_deg + 180.0) % 360.0
+            p = track_map.point_at(otid, os_, odir)
             braking = t >= brake_o_at and v_o > 0.0
-            last_cam = Other(2, t, p.latitude_deg, p.longitude_deg, heading, v_o, length_m,
+            last_cam = Other(2, t, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, length_m,
                              -c.other_decel_mps2 if braking else 0.0)
         traj = predict_braking(v_me, tram)
         own = Own(t, tid, s, v_me, direction, True, length_m=length_m)
@@ -132,58 +131,32 @@ def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
     replay shows whether the graph, on noisy sensors, warns as early.
     """
     import numpy as np
-    from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
+    from rcas_bringup import sensors
     from rcas_bringup.bags import write_bag
-    from rcas_common import ros
-    from rcas_msgs.msg import Cam, GroundTruth
-    from rcas_v2x_bridge.its import generation_delta_time
 
     rng = np.random.default_rng(seed)
     msgs = []
     warned = False
     for k, (t, tid, s, v, a, otid, os_, odir, v_o, a_o, cam_sent) in enumerate(out.trace):
-        stamp = ros.to_stamp(start_unix_s + t)
-        ns = int(round((start_unix_s + t) * 1e9))
+        t_unix = start_unix_s + t
+        ns = int(round(t_unix * 1e9))
         x, y, _ = track_map.xy_at(tid, s - antenna_offset_m)
         lat, lon = track_map.to_latlon(x + rng.normal(0, 5.0), y + rng.normal(0, 5.0))
-        fix = NavSatFix()
-        fix.header.stamp, fix.header.frame_id = stamp, 'gnss'
-        fix.status.status = NavSatStatus.STATUS_FIX
-        fix.latitude, fix.longitude = lat, lon
-        msgs.append((f'{namespace}/gnss/fix', ns, fix))
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.linear_acceleration.x = float(a + rng.normal(0, 0.3))
-        msgs.append((f'{namespace}/imu/data', ns, imu))
+        msgs.append((f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, 5.0)))
+        msgs.append((f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, a + rng.normal(0, 0.3), 0.3)))
         if k % 5 == 0:
-            tw = TwistStamped()
-            tw.header.stamp = stamp
-            tw.twist.linear.x = 0.0 if v == 0.0 else float(max(v + rng.normal(0, 0.5), 0.0))
-            msgs.append((f'{namespace}/tacho/twist', ns, tw))
+            speed = 0.0 if v == 0.0 else max(v + rng.normal(0, 0.5), 0.0)
+            msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
         if cam_sent:
-            p = track_map.point_at(otid, os_)
-            cam = Cam()
-            cam.header.stamp = stamp
-            cam.station_id, cam.station_type = 1002, Cam.STATION_TYPE_TRAM
-            cam.generation_delta_time = generation_delta_time(start_unix_s + t)
-            cam.latitude_deg, cam.longitude_deg = p.latitude_deg, p.longitude_deg
-            cam.heading_deg = p.heading_deg if odir > 0 else (p.heading_deg + 180.0) % 360.0
-            cam.speed_mps, cam.longitudinal_acceleration_mps2 = float(v_o), float(a_o)
-            cam.vehicle_length_m, cam.vehicle_width_m = length_m, 2.48
-            cam.position_confidence_m = cam.speed_confidence_mps = 0.5
-            cam.altitude_m = math.nan
-            msgs.append(('/its_g5/cam', ns + 1_000_000, cam))
+            p = track_map.point_at(otid, os_, odir)
+            msgs.append(('/its_g5/cam', ns + 1_000_000, sensors.tram_cam(
+                t_unix, 1002, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, length_m,
+                accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5)))
         warned = warned or out.levels[k] == LEVEL_WARNING
-        gt = GroundTruth()
-        gt.header.stamp = stamp
-        gt.track_id, gt.s_m, gt.speed_mps, gt.acceleration_mps2 = tid, float(s), float(v), float(a)
         ox, oy, _ = track_map.xy_at(otid, os_)
         mx, my, _ = track_map.xy_at(tid, s)
-        gt.gap_m = float(math.hypot(ox - mx, oy - my) - length_m)
-        gt.warning_condition = warned
-        gt.braking = a < 0.0
-        msgs.append((f'{namespace}/truth/state', ns, gt))
+        msgs.append((f'{namespace}/truth/state', ns, sensors.ground_truth(
+            t_unix, tid, s, v, a, math.hypot(ox - mx, oy - my) - length_m, warned, a < 0.0)))
     msgs.sort(key=lambda m: m[1])
     return write_bag(path, msgs)

@@ -225,47 +225,26 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
 
 def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_unix_s: float = 1_591_000_000.0,
                       namespace: str = '/tram_1') -> Path:
-    from geometry_msgs.msg import TwistStamped
-    from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
-
+    from rcas_bringup import sensors
     from rcas_bringup.bags import write_bag
-    from rcas_common import ros
-    from rcas_msgs.msg import GroundTruth
 
     msgs: list[tuple[str, int, Any]] = []
 
     def ns_of(t: float) -> int:
         return int(round((start_unix_s + t) * 1e9))
 
-    var = run.spec.gnss_std_m ** 2
     for t, lat, lon in run.gnss:
-        fix = NavSatFix()
-        fix.header.stamp, fix.header.frame_id = ros.to_stamp(start_unix_s + t), 'gnss'
-        fix.status.status, fix.status.service = NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS
-        fix.latitude, fix.longitude, fix.altitude = lat, lon, math.nan
-        fix.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4 * var]
-        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
-        msgs.append((f'{namespace}/gnss/fix', ns_of(t), fix))
+        msgs.append((f'{namespace}/gnss/fix', ns_of(t),
+                     sensors.gnss_fix(start_unix_s + t, lat, lon, run.spec.gnss_std_m)))
     for t, accel in run.imu:
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = ros.to_stamp(start_unix_s + t), 'imu'
-        imu.orientation_covariance[0] = -1.0
-        imu.angular_velocity_covariance[0] = -1.0
-        imu.linear_acceleration.x = accel
-        msgs.append((f'{namespace}/imu/data', ns_of(t), imu))
+        msgs.append((f'{namespace}/imu/data', ns_of(t),
+                     sensors.imu_accel(start_unix_s + t, accel, run.spec.imu_std_mps2)))
     for t, speed in run.tacho:
-        tw = TwistStamped()
-        tw.header.stamp, tw.header.frame_id = ros.to_stamp(start_unix_s + t), 'base_link'
-        tw.twist.linear.x = speed
-        msgs.append((f'{namespace}/tacho/twist', ns_of(t), tw))
+        msgs.append((f'{namespace}/tacho/twist', ns_of(t), sensors.tacho_speed(start_unix_s + t, speed)))
     for i, t in enumerate(run.t):
         tid, s, _ = run.route.place(run.d[i])
-        gt = GroundTruth()
-        gt.header.stamp, gt.header.frame_id = ros.to_stamp(start_unix_s + float(t)), 'truth'
-        gt.track_id, gt.s_m = tid, float(s)
-        gt.speed_mps, gt.acceleration_mps2 = float(run.v[i]), float(run.a[i])
-        gt.gap_m = math.nan
-        msgs.append((f'{namespace}/truth/state', ns_of(float(t)), gt))
+        msgs.append((f'{namespace}/truth/state', ns_of(float(t)), sensors.ground_truth(
+            start_unix_s + float(t), tid, s, run.v[i], run.a[i])))
     msgs.sort(key=lambda m: m[1])
     path.parent.mkdir(parents=True, exist_ok=True)
     write_bag(path, msgs)

@@ -21,16 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import TwistStamped
-from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
-
 from rcas_braking.model import TramType, predict_braking, quasi_static_accel, torque_after
 from rcas_braking.node import default_tram_type_file
 from rcas_common import ros
 from rcas_common.track_map import TrackMap, default_map_path
-from rcas_msgs.msg import Cam, GroundTruth
-from rcas_v2x_bridge.its import generation_delta_time
-
+from rcas_bringup import sensors
 from rcas_bringup.bags import write_bag
 
 
@@ -187,46 +182,24 @@ def generate(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioC
     for k in range(int(t_end / 0.1) + 1):
         t = round(k * 0.1, 9)
         i = at(t)
-        stamp = ros.to_stamp(t0 + t)
         x, y, _ = track_map.xy_at(cfg.track_id, truth['s'][i] - cfg.antenna_offset_m)
         x += rng.normal(0.0, cfg.gnss_std_m)
         y += rng.normal(0.0, cfg.gnss_std_m)
         lat, lon = track_map.to_latlon(x, y)
-        fix = NavSatFix()
-        fix.header.stamp, fix.header.frame_id = stamp, 'gnss'
-        fix.status.status, fix.status.service = NavSatStatus.STATUS_FIX, NavSatStatus.SERVICE_GPS
-        fix.latitude, fix.longitude, fix.altitude = lat, lon, 230.0
-        var = cfg.gnss_std_m**2
-        fix.position_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, 4 * var]
-        fix.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
-        msgs.append((f'{ns}/gnss/fix', stamp_ns(t), fix))
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = stamp, 'imu'
-        imu.orientation_covariance[0] = -1.0  # no orientation
-        imu.linear_acceleration.x = float(truth['a'][i] + rng.normal(0.0, cfg.imu_std_mps2))
-        imu.linear_acceleration_covariance = [cfg.imu_std_mps2**2, 0.0, 0.0, 0.0,
-                                              cfg.imu_std_mps2**2, 0.0, 0.0, 0.0, cfg.imu_std_mps2**2]
-        imu.angular_velocity_covariance[0] = -1.0
-        msgs.append((f'{ns}/imu/data', stamp_ns(t), imu))
-        gt = GroundTruth()
-        gt.header.stamp, gt.header.frame_id = stamp, 'truth'
-        gt.track_id = cfg.track_id
-        gt.s_m, gt.speed_mps, gt.acceleration_mps2 = (float(truth['s'][i]), float(truth['v'][i]),
-                                                       float(truth['a'][i]))
-        gt.gap_m = float(cfg.leader_front_s_m - cfg.leader_length_m - truth['s'][i])
-        gt.warning_condition = bool(t >= key.trigger_t - 1e-9)
-        gt.braking = bool(truth['braking'][i])
-        msgs.append((f'{ns}/truth/state', stamp_ns(t), gt))
+        msgs.append((f'{ns}/gnss/fix', stamp_ns(t), sensors.gnss_fix(t0 + t, lat, lon, cfg.gnss_std_m, 230.0)))
+        accel = truth['a'][i] + rng.normal(0.0, cfg.imu_std_mps2)
+        msgs.append((f'{ns}/imu/data', stamp_ns(t), sensors.imu_accel(t0 + t, accel, cfg.imu_std_mps2)))
+        gap = cfg.leader_front_s_m - cfg.leader_length_m - truth['s'][i]
+        msgs.append((f'{ns}/truth/state', stamp_ns(t), sensors.ground_truth(
+            t0 + t, cfg.track_id, truth['s'][i], truth['v'][i], truth['a'][i], gap,
+            warning_condition=t >= key.trigger_t - 1e-9, braking=truth['braking'][i])))
     # Tachograph at 2 Hz: a stopped wheel reads exactly 0.
     tacho_t = np.round(np.arange(0.0, t_end + 1e-9, 0.5), 9)
     slip = _wheel_slip(tacho_t, truth, cfg)
     for t, extra in zip(tacho_t, slip, strict=True):
         v = truth['v'][at(t)]
         reading = 0.0 if v == 0.0 else max(0.0, v + extra + rng.normal(0.0, cfg.tacho_std_mps))
-        tw = TwistStamped()
-        tw.header.stamp, tw.header.frame_id = ros.to_stamp(t0 + t), 'base_link'
-        tw.twist.linear.x = float(reading)
-        msgs.append((f'{ns}/tacho/twist', stamp_ns(t), tw))
+        msgs.append((f'{ns}/tacho/twist', stamp_ns(t), sensors.tacho_speed(t0 + t, reading)))
     # The stationary leader's CAMs at 1 Hz (T_GenCamMax), not aligned with the sensors.
     point = track_map.point_at(cfg.track_id, cfg.leader_front_s_m)
     lx, ly, _ = track_map.xy_at(cfg.track_id, cfg.leader_front_s_m)
@@ -234,16 +207,9 @@ def generate(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioC
         x = lx + rng.normal(0.0, cfg.leader_position_std_m)
         y = ly + rng.normal(0.0, cfg.leader_position_std_m)
         lat, lon = track_map.to_latlon(x, y)
-        cam = Cam()
-        cam.header.stamp, cam.header.frame_id = ros.to_stamp(t0 + t), 'wgs84'
-        cam.station_id, cam.station_type = cfg.leader_id, Cam.STATION_TYPE_TRAM
-        cam.generation_delta_time = generation_delta_time(t0 + t)
-        cam.latitude_deg, cam.longitude_deg, cam.altitude_m = lat, lon, 230.0
-        cam.position_confidence_m = 2.0 * cfg.leader_position_std_m
-        cam.heading_deg, cam.speed_mps, cam.speed_confidence_mps = point.heading_deg, 0.0, 0.02
-        cam.longitudinal_acceleration_mps2 = 0.0
-        cam.vehicle_length_m, cam.vehicle_width_m = cfg.leader_length_m, cfg.leader_width_m
-        cam.vehicle_role = Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
+        cam = sensors.tram_cam(t0 + t, cfg.leader_id, lat, lon, point.heading_deg, 0.0, cfg.leader_length_m,
+                               cfg.leader_width_m, position_confidence_m=2.0 * cfg.leader_position_std_m,
+                               speed_confidence_mps=0.02, altitude_m=230.0)
         msgs.append((ros.RADIO_CAM_TOPIC, stamp_ns(t), cam))
     msgs.sort(key=lambda m: m[1])  # stable: same-time messages keep their order
     out = Path(out_dir) / run.bag_name
