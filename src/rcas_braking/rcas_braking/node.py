@@ -29,7 +29,7 @@ from rcas_braking.model import (
 )
 from rcas_common import ros
 from rcas_common.paths import share_file
-from rcas_common.track_map import TrackMap, default_map_path
+from rcas_common.track_map import default_map_path, load_map
 from rcas_msgs.msg import BrakingPrediction, TramState, TrajectoryPoint
 
 INITIAL_TORQUE_MODES = ('zero', 'from_acceleration')
@@ -70,7 +70,7 @@ class BrakingNode(Node):
         if p['bound_adhesion_c'] > 0.0 and p['bound_adhesion_d'] > 0.0:
             low = Adhesion(p['adhesion_a'], p['adhesion_b'], p['bound_adhesion_c'], p['bound_adhesion_d'])
         self.bound = BoundSpec(p['bound_speed_sigmas'], p['bound_mass_tolerance'], low)
-        self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
+        self.map = load_map(p['map_file'] or default_map_path())
         self.grade = p['grade']
         self.lookahead_m = p['grade_lookahead_m']
         self.torque_mode = p['initial_torque']

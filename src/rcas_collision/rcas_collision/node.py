@@ -29,7 +29,7 @@ from rcas_collision.decision import (
     decide,
 )
 from rcas_common import ros
-from rcas_common.track_map import TrackMap, default_map_path
+from rcas_common.track_map import default_map_path, load_map
 from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
@@ -60,7 +60,7 @@ class CollisionNode(Node):
                 "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
             'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
         })
-        self.map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
+        self.map = load_map(p['map_file'] or default_map_path())
         self.config = DecisionConfig(
             reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],

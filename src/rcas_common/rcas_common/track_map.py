@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -130,6 +131,24 @@ class Leg:
 def default_map_path(name: str = 'depot_straight.geojson') -> Path:
     """Path of a map shipped with this package."""
     return share_file('rcas_common', f'maps/{name}')
+
+
+def load_map(path: str | Path) -> TrackMap:
+    """The map of a file, built once per process: the nodes of one tram share it.
+
+    A map is read-only once built; a file changed on disk is loaded again.
+    """
+    p = Path(path).resolve()
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise TrackMapError(f'cannot read map {p}: {exc}') from exc
+    return _load_cached(str(p), st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=8)
+def _load_cached(path: str, _mtime_ns: int, _size: int) -> TrackMap:
+    return TrackMap.from_geojson_file(path)
 
 
 def utm_crs_for(lon_deg: float, lat_deg: float) -> CRS:

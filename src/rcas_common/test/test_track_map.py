@@ -185,3 +185,18 @@ def test_ostrava_network_loads_fast_and_reports_its_graph():
     assert m.report.junctions == 78
     assert m.report.dead_ends == 14
     assert sum(1 for refs in m.routes.values() if '11' in refs) > 50
+
+
+def test_load_map_builds_once_per_file(tmp_path):
+    import json
+
+    from rcas_common.track_map import load_map
+
+    path = tmp_path / 'm.geojson'
+    path.write_text(json.dumps(collection(line([[18.0, 49.0], [18.001, 49.0]]))))
+    first = load_map(path)
+    assert load_map(path) is first                  # the nodes of one tram share it
+    path.write_text(json.dumps(collection(line([[18.0, 49.0], [18.002, 49.0]]))))
+    assert load_map(path) is not first              # changed on disk: loaded again
+    with pytest.raises(TrackMapError, match='cannot read map'):
+        load_map(tmp_path / 'absent.geojson')

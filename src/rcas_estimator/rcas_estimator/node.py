@@ -19,7 +19,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
-from rcas_common.track_map import TrackMap, default_map_path
+from rcas_common.track_map import default_map_path, load_map
 from rcas_estimator.estimator import Estimate, EstimatorConfig
 from rcas_estimator.network import BRANCH_RULES, make_estimator
 from rcas_estimator.kalman import FilterConfig
@@ -30,7 +30,7 @@ class EstimatorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('estimator', **kwargs)
         p = self._declare()
-        track_map = TrackMap.from_geojson_file(p['map_file'] or default_map_path())
+        track_map = load_map(p['map_file'] or default_map_path())
         self.get_logger().info(f'map {p["map_file"] or default_map_path()}: {track_map.report}')
         config = EstimatorConfig(
             filter=FilterConfig(q=p['q'], var_s=p['var_s'], var_v=p['var_v'], var_a=p['var_a']),
