@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -220,21 +221,28 @@ class TrackEstimator:
         if self.state is None:
             return None
         st = kalman.predict(self.state, max(t, self.state.t), self.config.filter)
-        track = self.map.tracks[self.track_id]
-        s = st.s
-        point = self.map.point_at(self.track_id, s, self.config.direction)
+        length = self.map.tracks[self.track_id].length_m
+        off = []
+        if not -self.config.max_offtrack_m <= st.s <= length + self.config.max_offtrack_m:
+            off.append(f's = {st.s:.1f} m is off the end of track {self.track_id}')
+        return self._estimate(st, self.track_id, st.s, self.config.direction, off)
+
+    def _estimate(self, st: FilterState, track_id: str, s: float, direction: int,
+                  problems: Sequence[str] = (), notes: Sequence[str] = (), branch_probability: float = 1.0,
+                  hypotheses: int = 1) -> Estimate:
+        """The published estimate of a filter state placed at (track, s): validity and status."""
         std = math.sqrt(max(st.P[0, 0], 0.0))
-        problems = []
+        problems = list(problems)
         if std > self.config.max_position_std_m:
-            problems.append(f'position uncertainty {std:.1f} m > {self.config.max_position_std_m:.1f} m')
-        if not -self.config.max_offtrack_m <= s <= track.length_m + self.config.max_offtrack_m:
-            problems.append(f's = {s:.1f} m is off the end of track {self.track_id}')
-        status = '; '.join(problems)
+            problems.insert(0, f'position uncertainty {std:.1f} m > {self.config.max_position_std_m:.1f} m')
+        notes = list(notes)
         if not problems and st.t - self._last_gnss_t > self.config.gnss_timeout_s:
-            status = f'dead reckoning: no GNSS fix for {st.t - self._last_gnss_t:.1f} s'
+            notes.append(f'dead reckoning: no GNSS fix for {st.t - self._last_gnss_t:.1f} s')
+        point = self.map.point_at(track_id, s, direction)
         return Estimate(
-            t=st.t, track_id=self.track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
+            t=st.t, track_id=track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
             covariance=tuple(float(c) for c in np.asarray(st.P).ravel()),
             latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
-            heading_deg=point.heading_deg, direction=self.config.direction,
-            valid=not problems, status=status)
+            heading_deg=point.heading_deg, direction=direction, valid=not problems,
+            status='; '.join(problems + notes), branch_probability=branch_probability,
+            hypotheses=hypotheses)

@@ -376,24 +376,10 @@ class NetworkEstimator(TrackEstimator):
         st = kalman.predict(h.state, max(t, h.state.t), self.config.filter)
         track_id, s, direction = h.place(st.s)
         self.track_id = track_id
-        point = self.map.point_at(track_id, s, direction)
-        std = math.sqrt(max(st.P[0, 0], 0.0))
-        problems = []
-        if std > self.config.max_position_std_m:
-            problems.append(f'position uncertainty {std:.1f} m > {self.config.max_position_std_m:.1f} m')
-        notes = []
         share = self.branch_probability
-        if share < self.net.resolved_share:
-            notes.append(f'{len(self.hyps)} hypotheses, best {share:.2f}')
-        if not problems and st.t - self._last_gnss_t > self.config.gnss_timeout_s:
-            notes.append(f'dead reckoning: no GNSS fix for {st.t - self._last_gnss_t:.1f} s')
-        return Estimate(
-            t=st.t, track_id=track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
-            covariance=tuple(float(c) for c in np.asarray(st.P).ravel()),
-            latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
-            heading_deg=point.heading_deg, direction=direction, valid=not problems,
-            status='; '.join(problems + notes), branch_probability=share,
-            hypotheses=len(self.hyps))
+        notes = [f'{len(self.hyps)} hypotheses, best {share:.2f}'] if share < self.net.resolved_share else []
+        return self._estimate(st, track_id, s, direction, notes=notes, branch_probability=share,
+                              hypotheses=len(self.hyps))
 
 
 def make_estimator(track_map: TrackMap, config: EstimatorConfig, branch_rule: str,
