@@ -52,7 +52,7 @@ class DecisionConfig:
             travel at the current speed.
         max_lateral_m: A CAM position farther from my track is on another track
             (parallel tracks run 3-6 m apart centre to centre).
-        cam_timeout_s: A tram whose last CAM is older is lost, not judged.
+        lost_after_s: A tram whose last CAM is older is lost: degraded while it matters.
         lookahead_s: T_look, one decision period (0: eq. 3 exactly).
     """
 
@@ -60,17 +60,16 @@ class DecisionConfig:
     safety_margin_m: float = 0.0
     caution_time_s: float = 2.0
     max_lateral_m: float = 1.5
-    cam_timeout_s: float = 3.0  # kept for the parameter name; see lost_after_s
     lookahead_s: float = 0.1
     stale_after_s: float = 1.5       # an older CAM is widened by max speed x age
-    lost_after_s: float = 3.0        # no CAM for longer: the tram is lost (degraded while it matters)
+    lost_after_s: float = 3.0
     forget_after_s: float = 60.0     # ... until it could be anywhere
     max_tram_speed_mps: float = 80.0 / 3.6
     other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
     min_branch_probability: float = 0.9
 
     def __post_init__(self) -> None:
-        require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m', 'cam_timeout_s'), DecisionError)
+        require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
                        'other_braking_mps2'), DecisionError)
@@ -321,16 +320,13 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
                         f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s', **terms)
     if not placed:
         return Decision(LEVEL_NONE, TYPE_NONE, True, 'no tram on my paths ahead', **terms)
-    worst, worst_sep = None, math.inf
-    for p in placed:
-        sep = min_separation(p, my_t, my_s, config, own.length_m)
+    def judged(p: Placed) -> tuple[float, float, float]:
+        """(separation less the lookahead, closing speed, lookahead distance) of one tram."""
         closing = v - p.other_speed_mps if p.collision_type != TYPE_FLANK else v
-        sep -= max(closing, 0.0) * config.lookahead_s
-        if sep < worst_sep:
-            worst, worst_sep = p, sep
-    assert worst is not None
-    closing = v - worst.other_speed_mps if worst.collision_type != TYPE_FLANK else v
-    lookahead = max(closing, 0.0) * config.lookahead_s
+        lookahead = max(closing, 0.0) * config.lookahead_s
+        return min_separation(p, my_t, my_s, config, own.length_m) - lookahead, closing, lookahead
+
+    worst, (worst_sep, closing, lookahead) = min(((p, judged(p)) for p in placed), key=lambda x: x[1][0])
     margin = worst_sep - config.safety_margin_m
     if margin <= 0.0:
         level = LEVEL_WARNING

@@ -64,8 +64,7 @@ class CollisionNode(Node):
         self.config = DecisionConfig(
             reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
-            cam_timeout_s=p['cam_timeout_s'], lookahead_s=p['lookahead_s'],
-            stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
+            lookahead_s=p['lookahead_s'], stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
             max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
             min_branch_probability=p['min_branch_probability'])
         self.length_m = p['vehicle_length_m']
