@@ -109,9 +109,14 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[
             yield BagMessage(conn.topic, t_ns, conn.msgtype, bytes(raw))
 
 
-def read_decoded(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[Any]]:
-    """Decoded messages by topic."""
+def decode_by_topic(messages: Iterable[BagMessage]) -> dict[str, list[Any]]:
+    """Decoded messages by topic, in their order."""
     out: dict[str, list[Any]] = {}
-    for m in read_bag(path, topics):
+    for m in messages:
         out.setdefault(m.topic, []).append(m.decode())
     return out
+
+
+def read_decoded(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[Any]]:
+    """Decoded messages of a bag by topic."""
+    return decode_by_topic(read_bag(path, topics))

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from rcas_common.ros import to_sec
-from rcas_bringup.bags import read_decoded
+from rcas_bringup.bags import decode_by_topic, read_decoded
 from rcas_bringup.replay import ReplayStats, replay_bag
 from rcas_bringup.scenario import FIELD_RUNS, FieldRun, ScenarioConfig
 
@@ -122,8 +122,8 @@ def run_all(bags: Path, out: Path, namespace: str = '/tram_1',
     results = []
     for run in runs:
         bag = bags / run.bag_name
-        stats, _ = replay_bag(bag, out / f'{run.name}_out', namespace)
-        outputs = read_decoded(out / f'{run.name}_out')
+        stats, recorded = replay_bag(bag, out / f'{run.name}_out', namespace)
+        outputs = decode_by_topic(m for _, _, m in recorded)  # what was just written, not read back
         inputs = read_decoded(bag, [f'{namespace}/truth/state'])
         results.append(analyse(run, outputs, inputs, stats, namespace))
         if plots:
