@@ -157,3 +157,23 @@ class DenmService:
             return None
         self.event = replace(ev, last_sent=t)
         return self.event
+
+
+def unix_s_from_timestamp_its(ms: int) -> float:
+    """Unix time of a TimestampIts (the inverse of :func:`timestamp_its_ms`)."""
+    t = ms / 1000.0 + ITS_EPOCH_UNIX_S
+    # Each leap second inserted before t makes TimestampIts one second ahead of Unix time.
+    for leap in LEAP_SECONDS_UNIX_S:
+        if t - 1.0 >= leap:
+            t -= 1.0
+    return t
+
+
+def generation_time_from_delta(delta: int, now_unix_s: float) -> float:
+    """The generation time of a CAM whose generationDeltaTime is ``delta``, received at
+    ``now_unix_s``: the time nearest ``now`` with that TimestampIts mod 65536."""
+    now_ms = timestamp_its_ms(now_unix_s)
+    offset = (delta - now_ms) % 65536
+    if offset > 32768:
+        offset -= 65536
+    return unix_s_from_timestamp_its(now_ms + offset)

@@ -1,0 +1,88 @@
+"""The bridge's wire logic without ROS: own CAM/DENM -> GN packet bytes, GN packet -> CAM/DENM.
+
+Receive dispatches on the BTP-B destination port, then on ItsPduHeader
+protocolVersion and messageID (a port that does not match its messageID is
+rejected). Our own packets heard back are recognised by the GN source address.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rcas_v2x_bridge.cam_codec import MESSAGE_ID_CAM, CamFields, CodecError, decode_cam, encode_cam
+from rcas_v2x_bridge.denm_codec import MESSAGE_ID_DENM, DenmFields, decode_denm, encode_denm
+from rcas_v2x_bridge.geonet import (
+    BTP_PORT_CAM,
+    BTP_PORT_DENM,
+    HT_GEOBROADCAST,
+    HT_SHB,
+    TC_CAM,
+    TC_DENM,
+    GeoArea,
+    GnPacket,
+    PositionVector,
+    decode_packet,
+    encode_packet,
+    gn_mid,
+)
+from rcas_v2x_bridge.its import timestamp_its_ms
+
+
+@dataclass(frozen=True)
+class Received:
+    """A packet from another station, decoded: exactly one of cam / denm is set."""
+
+    packet: GnPacket
+    cam: CamFields | None = None
+    denm: DenmFields | None = None
+
+
+class OwnPacket(Exception):
+    """Our own transmission heard back (multicast loop, shared medium): not an error."""
+
+
+def source_vector(station_id: int, station_type: int, t_unix_s: float, latitude_deg: float,
+                  longitude_deg: float, speed_mps: float, heading_deg: float) -> PositionVector:
+    return PositionVector(station_type, gn_mid(station_id), timestamp_its_ms(t_unix_s) % (1 << 32),
+                          latitude_deg, longitude_deg, speed_mps, heading_deg, position_accurate=True)
+
+
+def cam_packet(cam: CamFields, t_unix_s: float) -> bytes:
+    """GN single-hop broadcast + BTP-B 2001 + the CAM."""
+    source = source_vector(cam.station_id, cam.station_type, t_unix_s, cam.latitude_deg,
+                           cam.longitude_deg, cam.speed_mps, cam.heading_deg)
+    return encode_packet(GnPacket(HT_SHB, source, BTP_PORT_CAM, encode_cam(cam),
+                                  traffic_class=TC_CAM, lifetime_s=1.0, hop_limit=1))
+
+
+def denm_packet(denm: DenmFields, source: PositionVector, sequence_number: int,
+                radius_m: int) -> bytes:
+    """GN geo-broadcast circle around the event + BTP-B 2002 + the DENM."""
+    area = GeoArea(denm.event_latitude_deg, denm.event_longitude_deg, radius_m)
+    return encode_packet(GnPacket(HT_GEOBROADCAST[0], source, BTP_PORT_DENM, encode_denm(denm),
+                                  traffic_class=TC_DENM, lifetime_s=1.0, hop_limit=10,
+                                  sequence_number=sequence_number, area=area))
+
+
+def receive(data: bytes, own_station_id: int | None = None) -> Received:
+    """Decode one GN packet from the medium.
+
+    Raises:
+        OwnPacket: the packet is our own.
+        CodecError: anything that is not a CAM or DENM we can read; ``reason`` says why.
+    """
+    packet = decode_packet(data)
+    if own_station_id is not None and packet.source.mid == gn_mid(own_station_id):
+        raise OwnPacket()
+    pdu = packet.payload
+    if len(pdu) < 2:
+        raise CodecError('facilities PDU too short for an ItsPduHeader', f'{len(pdu)} bytes')
+    if packet.btp_port == BTP_PORT_CAM:
+        if pdu[1] != MESSAGE_ID_CAM:
+            raise CodecError('BTP port 2001 carries a messageID that is not a CAM', f'messageID {pdu[1]}')
+        return Received(packet, cam=decode_cam(pdu))
+    if packet.btp_port == BTP_PORT_DENM:
+        if pdu[1] != MESSAGE_ID_DENM:
+            raise CodecError('BTP port 2002 carries a messageID that is not a DENM', f'messageID {pdu[1]}')
+        return Received(packet, denm=decode_denm(pdu))
+    raise CodecError('BTP port is neither CAM (2001) nor DENM (2002)', f'port {packet.btp_port}')
