@@ -12,6 +12,7 @@ from rcas_bringup.fieldtests import RunResult, run_all, table
 from rcas_bringup.replay import replay_bag
 from rcas_bringup.scenario import FIELD_RUNS
 from rcas_common.ros import to_sec
+from rcas_v2x_bridge.station import receive
 
 NS = '/tram_1'
 
@@ -81,10 +82,12 @@ def test_outputs_of_every_node_are_recorded(replayed):
         assert sum(s.valid for s in states) >= len(states) - 2
         assert len(o[f'{NS}/braking/prediction']) == len(states)
         assert len(o[f'{NS}/collision/warning']) == len(states)
-        cams_out = [c for c in o['/its_g5/cam'] if c.station_id == 1001]
-        assert cams_out and all(c.station_type == 11 for c in cams_out)
+        # what went on the air, decoded from its GN/BTP/UPER bytes
+        air = [receive(bytes(f.data)) for f in o['/its_g5/frames']]
+        cams_out = [r.cam for r in air if r.cam is not None and r.cam.station_id == 1001]
+        assert cams_out and all(c.station_type == 11 and c.vehicle_length_m == 15.1 for c in cams_out)
         assert {c.station_id for c in o[f'{NS}/v2x/cam_received']} == {1002}
-        denms = o['/its_g5/denm']
+        denms = [r.denm for r in air if r.denm is not None]
         assert denms and denms[0].cause_code == 97 and denms[0].sub_cause_code == 1
         assert {d.sequence_number for d in denms} == {denms[0].sequence_number} or len(denms) > 1
         png = out / f'{name}.png'

@@ -53,10 +53,10 @@ rosbag2_bagfile_information:
         RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64
   - message_count: 60
     topic_metadata:
-      name: /its_g5/cam
+      name: /its_g5/frames
       offered_qos_profiles: []
       serialization_format: cdr
-      type: rcas_msgs/msg/Cam
+      type: rcas_msgs/msg/RadioFrame
       type_description_hash: 
-        RIHS01_a7ab8e0806f695bd890a7d6a47838c172d95c1197b0e9606ee6459d9f5c62b63
+        RIHS01_a39e2758fb096df0f11a0d37e7ad9eb13944037004da237605233ecfc60f8c86
   version: 9

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 from rcas_braking.model import TramType, predict_braking, quasi_static_accel, torque_after
 from rcas_collision.decision import LEVEL_WARNING, DecisionConfig, Other, Own, WarningLatch, decide
+from rcas_common import ros
 from rcas_common.track_map import Leg, TrackMap
 
 
@@ -150,9 +151,9 @@ def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
             msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
         if cam_sent:
             p = track_map.point_at(otid, os_, odir)
-            msgs.append(('/its_g5/cam', ns + 1_000_000, sensors.tram_cam(
+            msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(
                 t_unix, 1002, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, length_m,
-                accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5)))
+                accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5))))
         warned = warned or out.levels[k] == LEVEL_WARNING
         ox, oy, _ = track_map.xy_at(otid, os_)
         mx, my, _ = track_map.xy_at(tid, s)

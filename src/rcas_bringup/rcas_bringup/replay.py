@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 
 from rcas_common import ros
 from rcas_bringup.bags import BagMessage, message_class, read_bag, write_bag
-from rcas_bringup.tram import create_nodes
+from rcas_bringup.tram import create_nodes, parse_overrides
 
 # Outputs of one tram's graph, relative to its namespace (absolute names kept).
 OUTPUT_TOPICS = (
@@ -41,8 +41,7 @@ OUTPUT_TOPICS = (
     ('denm/request', 'rcas_msgs/msg/DenmRequest'),
     ('v2x/cam_received', 'rcas_msgs/msg/Cam'),
     ('v2x/denm_received', 'rcas_msgs/msg/Denm'),
-    (ros.RADIO_CAM_TOPIC, 'rcas_msgs/msg/Cam'),
-    (ros.RADIO_DENM_TOPIC, 'rcas_msgs/msg/Denm'),
+    (ros.RADIO_FRAME_TOPIC, 'rcas_msgs/msg/RadioFrame'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 )
 
@@ -148,7 +147,8 @@ class GraphReplay:
                 expect[entity.topic_name] -= 1
 
     def play(self, bag: str | Path, record: dict[str, str] | None = None, rate: float = 0.0,
-             start_offset_s: float = 0.0) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+             start_offset_s: float = 0.0, exclude: frozenset[str] = frozenset(),
+             start_at_wall_s: float | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
         """Play a bag; return statistics and the recorded output messages.
 
         Args:
@@ -156,21 +156,31 @@ class GraphReplay:
             record: Absolute output topic -> message type to record.
             rate: 0 = as fast as possible; 1 = recorded speed; 2 = twice as fast.
             start_offset_s: Skip this many seconds at the start of the bag.
+            exclude: Topics of the bag not to play (e.g. the recorded radio, when a live
+                medium brings the other trams' packets instead).
+            start_at_wall_s: With rate > 0, start playing at this wall-clock (Unix) time,
+                so that graphs in several processes replay in step.
         """
-        messages = list(read_bag(bag))
+        messages = [m for m in read_bag(bag) if m.topic not in exclude]
         if not messages:
             raise ReplayError(f'bag {bag} has no messages')
         topics = {m.topic: m.msgtype for m in messages}
         player = Player(self.context, topics, record or {})
         self.executor.add_node(player)
         try:
-            return self._play(player, messages, rate, start_offset_s)
+            return self._play(player, messages, rate, start_offset_s, start_at_wall_s)
         finally:
             self.executor.remove_node(player)
             player.destroy_node()
 
+    def _spin_until(self, wall_deadline: float) -> None:
+        """Paced replay: keep the graph running (live media, timers) until the deadline."""
+        while (left := wall_deadline - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(left, 0.005))
+
     def _play(self, player: Player, messages: list[BagMessage], rate: float,
-              start_offset_s: float) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+              start_offset_s: float, start_at_wall_s: float | None = None
+              ) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
         stats = ReplayStats()
         # Let the graph match the player's publishers before the first message.
         deadline = time.monotonic() + 5.0
@@ -180,6 +190,8 @@ class GraphReplay:
         first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
         clock_subs = self._subscribers('/clock')
         wall0 = time.monotonic()
+        if rate > 0.0 and start_at_wall_s is not None:
+            wall0 += max(start_at_wall_s - time.time(), 0.0)
         subscribers = {t: self._subscribers(t) for t in player.pubs}
         batch: list[BagMessage] = []
         # Messages sharing a log time go out as one batch together with the clock
@@ -194,9 +206,7 @@ class GraphReplay:
             if i + 1 < len(messages) and messages[i + 1].t_ns == m.t_ns:
                 continue
             if rate > 0.0:
-                delay = wall0 + (m.t_ns - first_ns) * 1e-9 / rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                self._spin_until(wall0 + (m.t_ns - first_ns) * 1e-9 / rate)
             player.publish_clock(m.t_ns)
             expect: Counter[str] = Counter({'/clock': clock_subs})
             for b in batch:
@@ -217,8 +227,15 @@ def output_topics(namespace: str) -> dict[str, str]:
 
 def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: str = '/tram_1',
                params_file: Path | None = None, overrides: dict[str, list[str]] | None = None,
-               rate: float = 0.0, domain_id: int | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
-    """Run one tram's graph in-process on a bag; optionally write the outputs to a bag."""
+               rate: float = 0.0, domain_id: int | None = None, exclude: frozenset[str] = frozenset(),
+               start_at_wall_s: float | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+    """Run one tram's graph in-process on a bag; optionally write the outputs to a bag.
+
+    The bridge's radio is the DDS medium (the bag's /its_g5/frames) unless an override
+    sets ``v2x_bridge: radio:=udp|ethernet``.
+    """
+    overrides = {**(overrides or {})}
+    overrides['v2x_bridge'] = ['radio:=dds', *overrides.get('v2x_bridge', [])]
     context = rclpy.Context()
     rclpy.init(args=[], context=context, domain_id=domain_id)
     nodes: list[Any] = []
@@ -228,7 +245,7 @@ def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: st
         for n in nodes:
             executor.add_node(n)
         stats, recorded = GraphReplay(context, executor, nodes).play(
-            bag, output_topics(namespace), rate=rate)
+            bag, output_topics(namespace), rate=rate, exclude=exclude, start_at_wall_s=start_at_wall_s)
         if out_bag is not None:
             write_bag(out_bag, recorded)
         return stats, recorded
@@ -276,11 +293,18 @@ def main(args: list[str] | None = None) -> int:
                         help='0: as fast as possible (default); 1: recorded speed')
     parser.add_argument('--external', action='store_true',
                         help='only play (with /clock) into nodes running in other processes')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.PARAM:=VALUE',
+                        help='parameter override, e.g. v2x_bridge.radio:=udp')
+    parser.add_argument('--exclude', action='append', default=[], metavar='TOPIC',
+                        help='a bag topic not to play (e.g. /its_g5/frames with a live radio)')
+    parser.add_argument('--start-at', type=float, default=None, metavar='UNIX_TIME',
+                        help='with --rate: start playing at this wall-clock time (graphs in step)')
     ns = parser.parse_args(args)
     if ns.external:
         stats = play_external(ns.bag, ns.rate or 1.0)
     else:
-        stats, _ = replay_bag(ns.bag, ns.out, ns.namespace, ns.params, rate=ns.rate)
+        stats, _ = replay_bag(ns.bag, ns.out, ns.namespace, ns.params, parse_overrides(ns.param),
+                              rate=ns.rate, exclude=frozenset(ns.exclude), start_at_wall_s=ns.start_at)
     print(f'{ns.bag}: {stats.messages_in} messages in, {stats.messages_out} out, '
           f'{stats.bag_duration_s:.1f} s recorded in {stats.wall_s:.2f} s '
           f'({stats.speed_factor:.1f}x real time)'

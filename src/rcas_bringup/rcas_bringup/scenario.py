@@ -210,7 +210,7 @@ def generate(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioC
         cam = sensors.tram_cam(t0 + t, cfg.leader_id, lat, lon, point.heading_deg, 0.0, cfg.leader_length_m,
                                cfg.leader_width_m, position_confidence_m=2.0 * cfg.leader_position_std_m,
                                speed_confidence_mps=0.02, altitude_m=230.0)
-        msgs.append((ros.RADIO_CAM_TOPIC, stamp_ns(t), cam))
+        msgs.append((ros.RADIO_FRAME_TOPIC, stamp_ns(t), sensors.cam_frame(cam)))
     msgs.sort(key=lambda m: m[1])  # stable: same-time messages keep their order
     out = Path(out_dir) / run.bag_name
     out.parent.mkdir(parents=True, exist_ok=True)

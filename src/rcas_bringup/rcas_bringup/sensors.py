@@ -13,7 +13,8 @@ from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
-from rcas_msgs.msg import Cam, GroundTruth
+from rcas_msgs.msg import Cam, GroundTruth, RadioFrame
+from rcas_v2x_bridge import convert, station
 from rcas_v2x_bridge.its import generation_delta_time
 
 
@@ -65,6 +66,15 @@ def tram_cam(t_unix: float, station_id: int, lat: float, lon: float, heading_deg
     cam.vehicle_length_m, cam.vehicle_width_m = length_m, width_m
     cam.vehicle_role = Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
     return cam
+
+
+def cam_frame(cam: Cam) -> RadioFrame:
+    """The CAM as the other tram's bridge puts it on the air: GN + BTP-B + UPER bytes."""
+    t = ros.to_sec(cam.header.stamp)
+    frame = RadioFrame()
+    frame.header.stamp = cam.header.stamp
+    frame.data = station.cam_packet(convert.cam_fields(cam), t)
+    return frame
 
 
 def ground_truth(t_unix: float, track_id: str, s_m: float, speed_mps: float, accel_mps2: float,

@@ -33,10 +33,10 @@ RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
-# The shared (absolute) topics of the simulated ITS-G5 channel: every tram's
-# bridge sends and listens there, the way every OBU shares the air.
-RADIO_CAM_TOPIC = '/its_g5/cam'
-RADIO_DENM_TOPIC = '/its_g5/denm'
+# The shared (absolute) topic of the DDS radio medium (replays, several trams in
+# one process): GN packets as rcas_msgs/RadioFrame, the same bytes the UDP and
+# Ethernet media carry. Every tram's bridge sends and listens there.
+RADIO_FRAME_TOPIC = '/its_g5/frames'
 
 
 def to_sec(stamp: Time) -> float:

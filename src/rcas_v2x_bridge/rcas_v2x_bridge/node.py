@@ -1,29 +1,39 @@
 """V2X bridge node: own CAM out, other trams' CAMs and DENMs in, DENM on request.
 
-The radio here is the simulated ITS-G5 channel: absolute DDS topics shared by
-every tram's bridge (rcas_common.ros.RADIO_*_TOPIC), carrying rcas_msgs/Cam and
-rcas_msgs/Denm in SI units. The bridge applies the EN 302 637-2 CAM generation
-rules and the EN 302 637-3 DENM lifecycle.
+Everything crosses the radio as ETSI ITS-G5 bytes (GeoNetworking + BTP-B + UPER
+CAM/DENM, :mod:`rcas_v2x_bridge.station`) on a pluggable medium:
+
+* ``radio: udp`` (default) -- UDP multicast 239.118.122.97:8947 on loopback;
+* ``radio: ethernet`` -- raw EtherType 0x8947 frames on ``radio_interface``;
+* ``radio: dds`` -- rcas_msgs/RadioFrame on /its_g5/frames (replays, several
+  trams in one process).
+
+The bridge applies the EN 302 637-2 CAM generation rules and the EN 302 637-3
+DENM lifecycle. Every packet that is not a CAM/DENM it can read is rejected with
+a reason, logged (throttled) and counted in /diagnostics; nothing is published
+from it.
 
 Subscribes:  state                rcas_msgs/TramState (own estimate)
              denm/request         rcas_msgs/DenmRequest (from rcas_collision)
-             /its_g5/cam, /its_g5/denm  (the channel)
 Publishes:   v2x/cam_received     rcas_msgs/Cam (other trams only)
              v2x/denm_received    rcas_msgs/Denm (other stations only)
-             /its_g5/cam, /its_g5/denm  (own messages onto the channel)
              /diagnostics
 """
 
 from __future__ import annotations
 
 import math
+import queue
 from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from rcas_common import ros
-from rcas_msgs.msg import Cam, Denm, DenmRequest, TramState
+from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
+from rcas_v2x_bridge import convert
+from rcas_v2x_bridge.cam_codec import CodecError
+from rcas_v2x_bridge.geonet import gn_mid
 from rcas_v2x_bridge.its import (
     CamGenState,
     DenmEvent,
@@ -32,8 +42,11 @@ from rcas_v2x_bridge.its import (
     cam_due,
     generation_delta_time,
 )
+from rcas_v2x_bridge.radio import DEFAULT_GROUP, DEFAULT_PORT, Medium, open_medium
+from rcas_v2x_bridge.station import OwnPacket, cam_packet, denm_packet, receive, source_vector
 
 EARTH_RADIUS_M = 6_371_000.0
+MEDIA = ('udp', 'ethernet', 'dds')
 
 
 def kinematics(state: TramState) -> Kinematics:
@@ -43,15 +56,13 @@ def kinematics(state: TramState) -> Kinematics:
 
 
 def cam_problem(cam: Cam) -> str | None:
-    """Why a received CAM cannot be used, or None."""
+    """Why a decoded CAM cannot be used, or None."""
     if not (math.isfinite(cam.latitude_deg) and math.isfinite(cam.longitude_deg)):
-        return 'NaN position'
-    if abs(cam.latitude_deg) > 90.0 or abs(cam.longitude_deg) > 180.0:
-        return 'position out of range'
-    if not math.isfinite(cam.speed_mps) or not -1.0 <= cam.speed_mps <= 163.82:
-        return 'speed out of range'
-    if not math.isfinite(cam.vehicle_length_m) or not 0.0 < cam.vehicle_length_m <= 102.3:
-        return 'vehicle length out of range'
+        return 'position unavailable'
+    if not math.isfinite(cam.speed_mps):
+        return 'speed unavailable'
+    if not math.isfinite(cam.vehicle_length_m):
+        return 'vehicle length unavailable'
     return None
 
 
@@ -63,33 +74,68 @@ class V2xBridgeNode(Node):
             'vehicle_length_m': (15.1, ros.float_param('Tram length for the CAM', 2.0, 102.3)),
             'vehicle_width_m': (2.48, ros.float_param('Tram width for the CAM', 1.0, 6.2)),
             'denm_transmission_interval_s': (0.5, ros.float_param('DENM repetition interval', 0.1, 10.0)),
+            'denm_relevance_radius_m': (500, ros.int_param('Radius of the DENM geo-broadcast area', 10, 65535)),
             'max_future_s': (1.0, ros.float_param('Reject messages stamped further ahead', 0.0, 60.0)),
+            'radio': ('udp', ros.plain_param('Radio medium: udp (multicast on loopback), ethernet, dds')),
+            'radio_interface': ('', ros.plain_param(
+                'udp: local IPv4 address to join on (default 127.0.0.1); ethernet: interface name')),
+            'multicast_group': (DEFAULT_GROUP, ros.plain_param('udp: multicast group of the GN packets')),
+            'radio_port': (DEFAULT_PORT, ros.int_param('udp: port of the GN packets', 1, 65535)),
+            'pcap_path': ('', ros.plain_param('Write every frame sent and received to this pcap ("" none)')),
         })
+        if p['radio'] not in MEDIA:
+            raise ValueError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
         self.station_id = p['station_id']
         self.length_m = p['vehicle_length_m']
         self.width_m = p['vehicle_width_m']
         self.max_future_s = p['max_future_s']
+        self.radius_m = p['denm_relevance_radius_m']
         self.denm = DenmService(self.station_id, p['denm_transmission_interval_s'])
         self.cam_state = CamGenState()
         self.latest: TramState | None = None
         self.last_cam_t: dict[int, float] = {}
+        self.gn_sequence = 0
         self.counts: Counter[str] = Counter()
 
-        self.cam_out = self.create_publisher(Cam, ros.RADIO_CAM_TOPIC, ros.RADIO_QOS)
-        self.denm_out = self.create_publisher(Denm, ros.RADIO_DENM_TOPIC, ros.RADIO_QOS)
         self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.STATE_QOS)
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_subscription(DenmRequest, 'denm/request', self.on_denm_request, ros.STATE_QOS)
-        self.create_subscription(Cam, ros.RADIO_CAM_TOPIC, self.on_radio_cam, ros.RADIO_QOS)
-        self.create_subscription(Denm, ros.RADIO_DENM_TOPIC, self.on_radio_denm, ros.RADIO_QOS)
+
+        self.medium: Medium | None = None
+        self.frames_out = None
+        if p['radio'] == 'dds':
+            self.frames_out = self.create_publisher(RadioFrame, ros.RADIO_FRAME_TOPIC, ros.RADIO_QOS)
+            self.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC,
+                                     lambda m: self.on_packet(bytes(m.data)), ros.RADIO_QOS)
+        else:
+            # The medium's reader thread queues packets; the executor drains them, so all
+            # decoding and publishing stays on the executor's thread.
+            self.inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+            self.wakeup = self.create_guard_condition(self.drain_inbox)
+            self.medium = open_medium(p['radio'], gn_mid(self.station_id), p['radio_interface'],
+                                      p['multicast_group'], p['radio_port'], p['pcap_path'] or None)
+            self.medium.start(self.on_medium_packet)
+        self.medium_name = p['radio'] + (f" on {p['radio_interface']}" if p['radio_interface'] else '')
+        self.get_logger().info(f'station {self.station_id}: radio {self.medium_name}')
         self.create_timer(0.1, self.on_cam_check)  # T_CheckCamGen
         self.create_timer(0.1, self.on_denm_repeat)
         self.create_timer(1.0, self.on_diagnostics)
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def transmit(self, data: bytes) -> None:
+        if self.frames_out is not None:
+            frame = RadioFrame()
+            frame.header.stamp = ros.to_stamp(self.now_s())
+            frame.data = data
+            self.frames_out.publish(frame)
+        elif not self.medium.send(data):
+            self.counts['send failed'] += 1
+            self.get_logger().error(f'the {self.medium_name} medium refused a packet',
+                                    throttle_duration_sec=1.0)
 
     # -- own CAM -----------------------------------------------------------------
 
@@ -106,7 +152,7 @@ class V2xBridgeNode(Node):
         t = self.now_s()
         send, self.cam_state = cam_due(self.cam_state, t, kinematics(state))
         if send:
-            self.cam_out.publish(self.make_cam(state, t))
+            self.transmit(cam_packet(convert.cam_fields(self.make_cam(state, t)), t))
             self.counts['CAMs sent'] += 1
 
     def make_cam(self, state: TramState, t: float) -> Cam:
@@ -129,26 +175,68 @@ class V2xBridgeNode(Node):
         cam.vehicle_role = Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
         return cam
 
-    # -- received CAM ------------------------------------------------------------
+    # -- received packets --------------------------------------------------------
 
-    def on_radio_cam(self, cam: Cam) -> None:
+    def on_medium_packet(self, data: bytes, _wall_s: float) -> None:
+        """Reader thread: hand the packet to the executor."""
+        self.inbox.put(data)
+        self.wakeup.trigger()
+
+    def drain_inbox(self) -> None:
+        while True:
+            try:
+                data = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            self.on_packet(data)
+
+    def reject(self, what: str, reason: str, detail: str = '') -> None:
+        self.counts[f'{what} rejected: {reason}'] += 1
+        self.get_logger().warning(f'rejected {what}: {reason}' + (f' ({detail})' if detail else ''),
+                                  throttle_duration_sec=1.0)
+
+    def on_packet(self, data: bytes) -> None:
+        now = self.now_s()
+        try:
+            got = receive(data, self.station_id)
+        except OwnPacket:
+            self.counts['own packets heard'] += 1
+            return
+        except CodecError as exc:
+            self.reject('packet', exc.reason, exc.detail)
+            return
+        if got.cam is not None:
+            self.on_cam(convert.cam_message(got.cam, now), now)
+        else:
+            self.on_denm(convert.denm_message(got.denm, now))
+
+    def on_cam(self, cam: Cam, now: float) -> None:
         if cam.station_id == self.station_id:
-            return  # our own transmission heard back
+            self.reject('CAM', 'carries our own station id from another GN address')
+            return
         problem = cam_problem(cam)
         t = ros.to_sec(cam.header.stamp)
         if problem is None:
             if t <= self.last_cam_t.get(cam.station_id, -math.inf):
                 problem = 'generation time not newer than the last CAM of that station'
-            elif t > self.now_s() + self.max_future_s:
+            elif t > now + self.max_future_s:
                 problem = 'generation time in the future'
         if problem is not None:
-            self.counts[f'CAM rejected: {problem}'] += 1
-            self.get_logger().warning(f'rejected CAM from station {cam.station_id}: {problem}',
-                                      throttle_duration_sec=1.0)
+            self.reject('CAM', problem, f'station {cam.station_id}')
             return
         self.last_cam_t[cam.station_id] = t
         self.counts['CAMs received'] += 1
         self.cam_in.publish(cam)
+
+    def on_denm(self, denm: Denm) -> None:
+        if denm.station_id == self.station_id:
+            self.reject('DENM', 'carries our own station id from another GN address')
+            return
+        if not (math.isfinite(denm.event_latitude_deg) and math.isfinite(denm.event_longitude_deg)):
+            self.reject('DENM', 'event position unavailable', f'station {denm.station_id}')
+            return
+        self.counts['DENMs received'] += 1
+        self.denm_in.publish(denm)
 
     # -- DENM --------------------------------------------------------------------
 
@@ -164,8 +252,9 @@ class V2xBridgeNode(Node):
             self.send_denm(ev)
 
     def send_denm(self, ev: DenmEvent) -> None:
+        t = self.now_s()
         msg = Denm()
-        msg.header.stamp = ros.to_stamp(self.now_s())
+        msg.header.stamp = ros.to_stamp(t)
         msg.station_id = self.station_id
         msg.originating_station_id = ev.originating_station_id
         msg.sequence_number = ev.sequence_number
@@ -177,28 +266,30 @@ class V2xBridgeNode(Node):
         msg.cause_code, msg.sub_cause_code = ev.cause_code, ev.sub_cause_code
         msg.validity_duration_s = ev.validity_duration_s
         msg.transmission_interval_s = ev.transmission_interval_s
-        self.denm_out.publish(msg)
+        s = self.latest
+        lat, lon, v, heading = ((s.latitude_deg, s.longitude_deg, s.speed_mps, s.heading_deg) if s is not None
+                                else (ev.latitude_deg, ev.longitude_deg, 0.0, math.nan))
+        self.gn_sequence = (self.gn_sequence + 1) % 65536
+        source = source_vector(self.station_id, Cam.STATION_TYPE_TRAM, t, lat, lon, v, heading)
+        self.transmit(denm_packet(convert.denm_fields(msg), source, self.gn_sequence, self.radius_m))
         self.counts['DENMs sent'] += 1
-
-    def on_radio_denm(self, denm: Denm) -> None:
-        if denm.station_id == self.station_id:
-            return
-        if not (math.isfinite(denm.event_latitude_deg) and math.isfinite(denm.event_longitude_deg)):
-            self.counts['DENM rejected: NaN event position'] += 1
-            self.get_logger().warning(f'rejected DENM from {denm.station_id}: NaN event position',
-                                      throttle_duration_sec=1.0)
-            return
-        self.counts['DENMs received'] += 1
-        self.denm_in.publish(denm)
 
     def on_diagnostics(self) -> None:
         rejected = sum(v for k, v in self.counts.items() if 'rejected' in k)
-        level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
+        failed = self.counts['send failed']
+        level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
         values = dict(sorted(self.counts.items()))
         values['stations heard'] = len(self.last_cam_t)
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: radio',
-            self.get_namespace(), level, f'station {self.station_id}, {rejected} rejected', values))
+            self.get_namespace(), level,
+            f'station {self.station_id} on {self.medium_name}, {rejected} rejected', values))
+
+    def destroy_node(self) -> None:
+        if self.medium is not None:
+            self.medium.close()
+            self.medium = None
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,8 +1,9 @@
-"""Two trams' bridges on the simulated channel over real DDS."""
+"""Two trams' bridges exchanging real ITS-G5 bytes: over the DDS medium and over UDP
+multicast on loopback, with real DDS for the ROS side."""
 
 from __future__ import annotations
 
-import math
+import os
 
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -11,8 +12,10 @@ from rclpy.parameter import Parameter
 
 from rcas_common import ros
 from rcas_common.testing import ros_context, spin_until
-from rcas_msgs.msg import Cam, Denm, DenmRequest, TramState
+from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
+from rcas_v2x_bridge.link import gn_packets
 from rcas_v2x_bridge.node import V2xBridgeNode
+from rcas_v2x_bridge.station import receive
 
 
 def state(node, lat, lon, v):
@@ -24,12 +27,21 @@ def state(node, lat, lon, v):
     return m
 
 
-def test_cams_and_denms_between_two_trams():
+def radio_params(radio: str, tmp_path, name: str) -> list[Parameter]:
+    # A port of this test process only, so a tram graph running on the host is not heard.
+    port = 20000 + os.getpid() % 20000
+    return [Parameter('radio', value=radio), Parameter('radio_port', value=port),
+            Parameter('pcap_path', value=str(tmp_path / f'{name}.pcap'))]
+
+
+@pytest.mark.parametrize('radio', ['dds', 'udp'])
+def test_cams_and_denms_between_two_trams(radio, tmp_path):
     with ros_context() as ctx:
         a = V2xBridgeNode(context=ctx, namespace='/tram_a', parameter_overrides=[
-            Parameter('station_id', value=1), Parameter('vehicle_length_m', value=31.4)])
+            Parameter('station_id', value=1), Parameter('vehicle_length_m', value=31.4),
+            *radio_params(radio, tmp_path, 'a')])
         b = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=[
-            Parameter('station_id', value=2)])
+            Parameter('station_id', value=2), *radio_params(radio, tmp_path, 'b')])
         probe = Node('probe', context=ctx)
         at_b, at_a, denm_at_b = [], [], []
         probe.create_subscription(Cam, '/tram_b/v2x/cam_received', at_b.append, ros.STATE_QOS)
@@ -38,7 +50,6 @@ def test_cams_and_denms_between_two_trams():
         sa = probe.create_publisher(TramState, '/tram_a/state', ros.STATE_QOS)
         sb = probe.create_publisher(TramState, '/tram_b/state', ros.STATE_QOS)
         req = probe.create_publisher(DenmRequest, '/tram_a/denm/request', ros.STATE_QOS)
-        air = probe.create_publisher(Cam, ros.RADIO_CAM_TOPIC, ros.RADIO_QOS)
         ex = SingleThreadedExecutor(context=ctx)
         for n in (a, b, probe):
             ex.add_node(n)
@@ -49,19 +60,14 @@ def test_cams_and_denms_between_two_trams():
         assert spin_until(ex, lambda: at_b and at_a)
         cam = at_b[-1]
         assert cam.station_id == 1 and cam.station_type == Cam.STATION_TYPE_TRAM == 11
-        assert cam.vehicle_length_m == 31.4 and cam.vehicle_role == Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
-        assert cam.latitude_deg == pytest.approx(49.8181) and cam.speed_mps == 8.0
+        assert cam.vehicle_length_m == pytest.approx(31.4)
+        assert cam.vehicle_role == Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
+        assert cam.latitude_deg == pytest.approx(49.8181, abs=1e-7) and cam.speed_mps == pytest.approx(8.0)
         assert cam.position_confidence_m == pytest.approx(2.0)  # 95 %: 2 sigma
+        # generation time rebuilt from generationDeltaTime: at most a few ms before arrival
+        assert 0.0 <= ros.to_sec(probe.get_clock().now().to_msg()) - ros.to_sec(cam.header.stamp) < 1.0
         assert all(c.station_id == 2 for c in at_a)  # own CAMs are not delivered back
-
-        # A malformed CAM on the air: rejected, counted, not delivered.
-        n_b = len(at_b)
-        bad = Cam()
-        bad.header.stamp = probe.get_clock().now().to_msg()
-        bad.station_id, bad.latitude_deg, bad.longitude_deg, bad.vehicle_length_m = 9, math.nan, 18.0, 15.0
-        air.publish(bad)
-        assert spin_until(ex, lambda: b.counts['CAM rejected: NaN position'] == 1)
-        assert all(c.station_id != 9 for c in at_b[n_b:])
+        assert a.counts['own packets heard'] >= 1
 
         r = DenmRequest()
         r.active, r.cause_code, r.sub_cause_code = True, Denm.CAUSE_CODE_COLLISION_RISK, 1
@@ -70,10 +76,40 @@ def test_cams_and_denms_between_two_trams():
         assert spin_until(ex, lambda: denm_at_b)
         d = denm_at_b[0]
         assert (d.originating_station_id, d.sequence_number, d.cause_code, d.sub_cause_code) == (1, 1, 97, 1)
-        assert d.termination == Denm.TERMINATION_NONE
+        assert d.termination == Denm.TERMINATION_NONE and d.validity_duration_s == 2.0
         r.active = False
         req.publish(r)
         assert spin_until(ex, lambda: denm_at_b[-1].termination == Denm.TERMINATION_IS_CANCELLATION)
         assert denm_at_b[-1].sequence_number == 1
         for n in (a, b, probe):
+            n.destroy_node()
+    if radio == 'udp':
+        # the pcap of tram a holds what it sent and heard, as Ethernet/0x8947 frames
+        decoded = [receive(gn) for _, gn in gn_packets(tmp_path / 'a.pcap') if isinstance(gn, bytes)]
+        assert any(x.cam is not None and x.cam.station_id == 1 for x in decoded)
+        assert any(x.denm is not None and x.denm.station_id == 1 for x in decoded)
+        assert any(x.cam is not None and x.cam.station_id == 2 for x in decoded)
+
+
+def test_malformed_frames_on_the_air_are_rejected_counted_and_not_published():
+    with ros_context() as ctx:
+        b = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=[
+            Parameter('station_id', value=2), Parameter('radio', value='dds')])
+        probe = Node('probe', context=ctx)
+        got = []
+        probe.create_subscription(Cam, '/tram_b/v2x/cam_received', got.append, ros.STATE_QOS)
+        air = probe.create_publisher(RadioFrame, ros.RADIO_FRAME_TOPIC, ros.RADIO_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (b, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: air.get_subscription_count() >= 1)
+        for data in (b'', b'\x01\x00', bytes(60), b'\x11\x00\x05\x01' + bytes(8)):
+            air.publish(RadioFrame(data=data))
+        assert spin_until(ex, lambda: sum(v for k, v in b.counts.items() if 'rejected' in k) == 4)
+        assert b.counts['packet rejected: too short for a GN basic header'] == 2
+        assert b.counts['packet rejected: GeoNetworking version not supported (only 1)'] == 1
+        assert b.counts['packet rejected: GN header type not supported'] == 1
+        ex.spin_once(timeout_sec=0.1)
+        assert got == []
+        for n in (b, probe):
             n.destroy_node()
