@@ -16,6 +16,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 # shellcheck disable=SC1091
 . "$VENV/bin/activate"
+mkdir -p "$ROOT/log"
 
 # 2. pinned packages (re-run only when requirements.txt changed)
 STAMP="$VENV/.rcas-requirements.sha256"
@@ -24,6 +25,24 @@ if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ]; then
   step "installing pinned packages from requirements.txt"
   python -m pip install -q -r "$ROOT/requirements.txt" || fail "pip install -r requirements.txt"
   echo "$WANT" > "$STAMP"
+fi
+
+# 2b. system tools from Debian: tshark (dissects our pcaps, an independent judge of the
+#     wire format), iproute2 (network namespaces for the two-tram radio test)
+need_apt=()
+command -v tshark >/dev/null 2>&1 || need_apt+=(tshark)
+command -v ip >/dev/null 2>&1 || need_apt+=(iproute2)
+if [ "${#need_apt[@]}" -gt 0 ]; then
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo -n"
+  if [ "$(id -u)" -eq 0 ] || sudo -n true 2>/dev/null; then
+    step "installing ${need_apt[*]} from Debian"
+    echo "wireshark-common wireshark-common/install-setuid boolean false" | $SUDO debconf-set-selections 2>/dev/null || true
+    { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}"; } \
+      >"$ROOT/log/apt.txt" 2>&1 || fail "apt-get install ${need_apt[*]} (log: log/apt.txt)"
+  else
+    step "not root and no sudo: ${need_apt[*]} not installed; the tests that need them skip and say so"
+  fi
 fi
 
 # 3. fix 1: the wheels' prefix on the ament/CMake search paths (scripts/env.sh)
@@ -45,7 +64,6 @@ fi
 
 # 5. colcon build of the workspace (incremental)
 cd "$ROOT"
-mkdir -p "$ROOT/log"
 step "colcon build"
 colcon build --event-handlers console_cohesion- summary- >"$ROOT/log/build.txt" 2>&1 \
   || { tail -40 "$ROOT/log/build.txt" >&2 || true; fail "colcon build (full log: log/build.txt)"; }

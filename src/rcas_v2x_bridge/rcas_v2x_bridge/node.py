@@ -34,6 +34,7 @@ from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
 from rcas_v2x_bridge.cam_codec import CodecError
 from rcas_v2x_bridge.geonet import gn_mid
+from rcas_v2x_bridge.link import PcapWriter, ethernet_frame
 from rcas_v2x_bridge.its import (
     CamGenState,
     DenmEvent,
@@ -105,10 +106,12 @@ class V2xBridgeNode(Node):
 
         self.medium: Medium | None = None
         self.frames_out = None
+        self.dds_pcap: PcapWriter | None = None
         if p['radio'] == 'dds':
             self.frames_out = self.create_publisher(RadioFrame, ros.RADIO_FRAME_TOPIC, ros.RADIO_QOS)
-            self.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC,
-                                     lambda m: self.on_packet(bytes(m.data)), ros.RADIO_QOS)
+            self.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC, self.on_dds_frame, ros.RADIO_QOS)
+            # Stamped with the node's clock: in a replay, the recording's time.
+            self.dds_pcap = PcapWriter(p['pcap_path']) if p['pcap_path'] else None
         else:
             # The medium's reader thread queues packets; the executor drains them, so all
             # decoding and publishing stays on the executor's thread.
@@ -132,6 +135,7 @@ class V2xBridgeNode(Node):
             frame.header.stamp = ros.to_stamp(self.now_s())
             frame.data = data
             self.frames_out.publish(frame)
+            self.tap(data, gn_mid(self.station_id))
         elif not self.medium.send(data):
             self.counts['send failed'] += 1
             self.get_logger().error(f'the {self.medium_name} medium refused a packet',
@@ -177,6 +181,13 @@ class V2xBridgeNode(Node):
 
     # -- received packets --------------------------------------------------------
 
+    def tap(self, data: bytes, mid: int) -> None:
+        if self.dds_pcap is not None:
+            self.dds_pcap.write(self.now_s(), ethernet_frame(data, mid))
+
+    def on_dds_frame(self, frame: RadioFrame) -> None:
+        self.on_packet(bytes(frame.data))
+
     def on_medium_packet(self, data: bytes, _wall_s: float) -> None:
         """Reader thread: hand the packet to the executor."""
         self.inbox.put(data)
@@ -203,8 +214,10 @@ class V2xBridgeNode(Node):
             self.counts['own packets heard'] += 1
             return
         except CodecError as exc:
+            self.tap(data, 0)
             self.reject('packet', exc.reason, exc.detail)
             return
+        self.tap(data, got.packet.source.mid)
         if got.cam is not None:
             self.on_cam(convert.cam_message(got.cam, now), now)
         else:
@@ -289,6 +302,9 @@ class V2xBridgeNode(Node):
         if self.medium is not None:
             self.medium.close()
             self.medium = None
+        if self.dds_pcap is not None:
+            self.dds_pcap.close()
+            self.dds_pcap = None
         super().destroy_node()
 
 

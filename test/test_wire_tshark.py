@@ -1,0 +1,74 @@
+"""tshark, an independent dissector, reads what the bridge put on the air in a field-test replay
+as CAM and DENM with the values we sent."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from rcas_bringup.bags import read_decoded
+from rcas_bringup.replay import replay_bag
+from rcas_bringup.scenario import FIELD_RUNS
+from rcas_common.ros import to_sec
+from rcas_v2x_bridge.its import generation_delta_time
+
+NS = '/tram_1'
+BAGS = Path(__file__).resolve().parent.parent / 'bags'
+FIELDS = ('frame.time_epoch', 'its.messageID', 'its.stationID', 'cam.stationType', 'denm.stationType',
+          'its.vehicleLengthValue', 'its.speedValue', 'its.latitude', 'its.longitude',
+          'cam.generationDeltaTime', 'its.causeCode', 'its.subCauseCode', 'its.originatingStationID',
+          'denm.termination', 'btpb.dstport', 'geonw.bh.version')
+
+pytestmark = pytest.mark.skipif(shutil.which('tshark') is None,
+                                reason='tshark is not installed (./rcas setup installs it as root)')
+
+
+def dissect(pcap: Path) -> list[dict[str, str]]:
+    cmd = ['tshark', '-r', str(pcap), '-T', 'fields', '-E', 'separator=;', '-E', 'occurrence=f']
+    for f in FIELDS:
+        cmd += ['-e', f]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    return [dict(zip(FIELDS, line.split(';'), strict=True)) for line in out.splitlines()]
+
+
+def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
+    run = FIELD_RUNS[1]
+    pcap = tmp_path / 'air.pcap'
+    replay_bag(BAGS / run.bag_name, tmp_path / 'out', NS,
+               overrides={'v2x_bridge': [f'pcap_path:={pcap}']})
+    rows = dissect(pcap)
+    assert rows and all(r['geonw.bh.version'] == '1' for r in rows)
+    ours = [r for r in rows if r['its.stationID'] == '1001']
+    cams = [r for r in ours if r['its.messageID'] == '2']
+    denms = [r for r in ours if r['its.messageID'] == '1']
+    leader = [r for r in rows if r['its.stationID'] == '1002']
+    assert len(cams) > 40 and denms and leader
+    assert all(r['btpb.dstport'] == '2001' and r['cam.stationType'] == '11' for r in cams)
+    assert {r['its.vehicleLengthValue'] for r in cams} == {'151'}           # 15.1 m in 0.1 m
+    assert {r['its.vehicleLengthValue'] for r in leader} == {'151'}
+
+    # Each CAM carries the estimate the bridge had when it sent it, within the ETSI resolution.
+    states = read_decoded(tmp_path / 'out')[f'{NS}/state']
+    by_gdt: dict[int, list] = {}
+    for s in states:
+        by_gdt.setdefault(generation_delta_time(to_sec(s.header.stamp)), []).append(s)
+    matched = 0
+    for r in cams:
+        gdt = int(r['cam.generationDeltaTime'])
+        candidates = [s for k in (gdt, (gdt - 100) % 65536) for s in by_gdt.get(k, [])]
+        assert candidates, f'no estimate near generationDeltaTime {gdt}'
+        best = min(candidates, key=lambda s: abs(s.latitude_deg * 1e7 - int(r['its.latitude'])))
+        assert int(r['its.latitude']) == pytest.approx(best.latitude_deg * 1e7, abs=0.5)
+        assert int(r['its.longitude']) == pytest.approx(best.longitude_deg * 1e7, abs=0.5)
+        # a CAM's speed is a magnitude: a noisy estimate just below zero at standstill goes out as 0
+        assert int(r['its.speedValue']) == pytest.approx(max(best.speed_mps, 0.0) * 100, abs=0.5)
+        matched += 1
+    assert matched == len(cams)
+
+    first = denms[0]
+    assert first['btpb.dstport'] == '2002' and first['denm.stationType'] == '11'
+    assert (first['its.causeCode'], first['its.subCauseCode']) == ('97', '1')   # collision risk, longitudinal
+    assert first['its.originatingStationID'] == '1001' and first['denm.termination'] == ''
