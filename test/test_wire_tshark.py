@@ -20,7 +20,7 @@ BAGS = Path(__file__).resolve().parent.parent / 'bags'
 FIELDS = ('frame.time_epoch', 'its.messageID', 'its.stationID', 'cam.stationType', 'denm.stationType',
           'its.vehicleLengthValue', 'its.speedValue', 'its.latitude', 'its.longitude',
           'cam.generationDeltaTime', 'its.causeCode', 'its.subCauseCode', 'its.originatingStationID',
-          'denm.termination', 'btpb.dstport', 'geonw.bh.version')
+          'denm.termination', 'btpb.dstport', 'geonw.bh.version', 'cam.vehicleWidth', 'cam.vehicleRole')
 
 pytestmark = pytest.mark.skipif(shutil.which('tshark') is None,
                                 reason='tshark is not installed (./rcas setup installs it as root)')
@@ -49,6 +49,11 @@ def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
     assert all(r['btpb.dstport'] == '2001' and r['cam.stationType'] == '11' for r in cams)
     assert {r['its.vehicleLengthValue'] for r in cams} == {'151'}           # 15.1 m in 0.1 m
     assert {r['its.vehicleLengthValue'] for r in leader} == {'151'}
+    assert {r['cam.vehicleWidth'] for r in cams} == {'25'}                   # 2.48 m -> 2.5 m
+    # low-frequency container (vehicleRole publicTransport = 1) at most every 500 ms
+    lf = [float(r['frame.time_epoch']) for r in cams if r['cam.vehicleRole'] == '1']
+    assert len(lf) >= 10 and min(b - a for a, b in zip(lf, lf[1:])) >= 0.5 - 1e-3
+    assert any(r['cam.vehicleRole'] == '' for r in cams)
 
     # Each CAM carries the estimate the bridge had when it sent it, within the ETSI resolution.
     states = read_decoded(tmp_path / 'out')[f'{NS}/state']

@@ -58,6 +58,7 @@ class CamRules:
     heading_delta_deg: float = 4.0
     position_delta_m: float = 4.0
     speed_delta_mps: float = 0.5
+    t_gen_lf_min_s: float = 0.5     # low-frequency container at most this often
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,11 @@ def cam_due(state: CamGenState, t: float, now: Kinematics,
         interval = state.t_gen_cam_s if left > 0 else rules.t_gen_cam_max_s
         return True, CamGenState(t, now, interval, left)
     return False, state
+
+
+def low_frequency_due(last_lf_t: float, t: float, rules: CamRules = CamRules()) -> bool:
+    """Whether the CAM sent at t carries the low-frequency container (EN 302 637-2 6.1.3)."""
+    return t - last_lf_t >= rules.t_gen_lf_min_s - 1e-9
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import queue
 from collections import Counter
+from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
@@ -42,6 +43,7 @@ from rcas_v2x_bridge.its import (
     Kinematics,
     cam_due,
     generation_delta_time,
+    low_frequency_due,
 )
 from rcas_v2x_bridge.radio import DEFAULT_GROUP, DEFAULT_PORT, Medium, open_medium
 from rcas_v2x_bridge.station import OwnPacket, cam_packet, denm_packet, receive, source_vector
@@ -93,6 +95,7 @@ class V2xBridgeNode(Node):
         self.radius_m = p['denm_relevance_radius_m']
         self.denm = DenmService(self.station_id, p['denm_transmission_interval_s'])
         self.cam_state = CamGenState()
+        self.last_lf_t = -math.inf
         self.latest: TramState | None = None
         self.last_cam_t: dict[int, float] = {}
         self.gn_sequence = 0
@@ -156,7 +159,12 @@ class V2xBridgeNode(Node):
         t = self.now_s()
         send, self.cam_state = cam_due(self.cam_state, t, kinematics(state))
         if send:
-            self.transmit(cam_packet(convert.cam_fields(self.make_cam(state, t)), t))
+            fields = convert.cam_fields(self.make_cam(state, t))
+            if low_frequency_due(self.last_lf_t, t):
+                self.last_lf_t = t
+            else:
+                fields = replace(fields, vehicle_role=None)
+            self.transmit(cam_packet(fields, t))
             self.counts['CAMs sent'] += 1
 
     def make_cam(self, state: TramState, t: float) -> Cam:

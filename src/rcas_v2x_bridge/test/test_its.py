@@ -95,3 +95,14 @@ def test_denm_expires_after_validity():
     assert svc.repeat(1.0) is not None
     assert svc.repeat(1.5) is None and svc.event is None
     assert math.isfinite(svc.request(2.0, True, 97, 1, 0.0, 0.0, 1.0).reference_time)
+
+
+def test_low_frequency_container_at_most_every_500_ms():
+    from rcas_v2x_bridge.its import low_frequency_due
+    last, with_lf = -math.inf, []
+    for k in range(20):                       # a CAM every 200 ms
+        t = 0.2 * k
+        if low_frequency_due(last, t):
+            last = t
+            with_lf.append(round(t, 1))
+    assert with_lf == [0.0, 0.6, 1.2, 1.8, 2.4, 3.0, 3.6]
