@@ -218,6 +218,31 @@ def generate(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioC
     return out, key
 
 
+def generate_leader(run: FieldRun, out_dir: str | Path, cfg: ScenarioConfig = ScenarioConfig(),
+                    track_map: TrackMap | None = None, namespace: str = '/tram_2') -> Path:
+    """The standing leader's own sensors during a field run (same start time and length), for
+    running its graph too: GNSS at its antenna with the follower's noise, tachograph 0, IMU."""
+    track_map = track_map or TrackMap.from_geojson_file(default_map_path())
+    tram = TramType.from_yaml(default_tram_type_file())
+    truth, _ = simulate(run, cfg, tram)
+    rng = np.random.default_rng(run.seed + 1)
+    t0 = cfg.start_unix_s
+    msgs: list[tuple[str, int, Any]] = []
+    ax, ay, _ = track_map.xy_at(cfg.track_id, cfg.leader_front_s_m - cfg.antenna_offset_m)
+    for k in range(int(truth['t'][-1] / 0.1) + 1):
+        t = round(k * 0.1, 9)
+        ns_t = int(round((t0 + t) * 1e9))
+        lat, lon = track_map.to_latlon(ax + rng.normal(0.0, cfg.gnss_std_m), ay + rng.normal(0.0, cfg.gnss_std_m))
+        msgs.append((f'{namespace}/gnss/fix', ns_t, sensors.gnss_fix(t0 + t, lat, lon, cfg.gnss_std_m, 230.0)))
+        msgs.append((f'{namespace}/imu/data', ns_t, sensors.imu_accel(
+            t0 + t, rng.normal(0.0, cfg.imu_std_mps2), cfg.imu_std_mps2)))
+        if k % 5 == 0:
+            msgs.append((f'{namespace}/tacho/twist', ns_t, sensors.tacho_speed(t0 + t, 0.0)))
+    out = Path(out_dir) / f'{run.bag_name}_leader'
+    write_bag(out, msgs)
+    return out
+
+
 def main(args: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', default='bags', help='output directory (default: bags)')
