@@ -28,6 +28,7 @@ from collections import Counter
 from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from rcas_common import ros
@@ -116,10 +117,12 @@ class V2xBridgeNode(Node):
             # Stamped with the node's clock: in a replay, the recording's time.
             self.dds_pcap = PcapWriter(p['pcap_path']) if p['pcap_path'] else None
         else:
-            # The medium's reader thread queues packets; the executor drains them, so all
-            # decoding and publishing stays on the executor's thread.
+            # The medium's reader thread queues packets; the executor drains them every
+            # 10 ms of wall time, so decoding and publishing stay on the executor's thread
+            # and one executor wake-up serves a burst (a wake-up per packet cost more than
+            # the decoding at 1000 CAMs/s: bench/bridge_throughput.py).
             self.inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-            self.wakeup = self.create_guard_condition(self.drain_inbox)
+            self.create_timer(0.01, self.drain_inbox, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.medium = open_medium(p['radio'], gn_mid(self.station_id), p['radio_interface'],
                                       p['multicast_group'], p['radio_port'], p['pcap_path'] or None)
             self.medium.start(self.on_medium_packet)
@@ -199,7 +202,6 @@ class V2xBridgeNode(Node):
     def on_medium_packet(self, data: bytes, _wall_s: float) -> None:
         """Reader thread: hand the packet to the executor."""
         self.inbox.put(data)
-        self.wakeup.trigger()
 
     def drain_inbox(self) -> None:
         while True:

@@ -1,0 +1,123 @@
+"""Incoming CAM throughput of the V2X bridge: N trams x 10 Hz over UDP multicast, measured in one run.
+
+    . scripts/env.sh && python bench/bridge_throughput.py [--trams 10 50 100 200] [--seconds 10]
+
+The bridge runs as its own process (``v2x_bridge_node``, radio udp on a private port);
+this process plays N trams, each sending a CAM every 100 ms (GN + BTP-B + UPER bytes,
+generation times current), and counts what the bridge publishes on
+``v2x/cam_received``. The bridge's CPU share is its own user + system time over the
+window (/proc), so 100 % is one core. Also prints the encode cost per CAM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rcas_msgs.msg import Cam
+from rcas_v2x_bridge.cam_codec import CamFields
+from rcas_v2x_bridge.its import generation_delta_time
+from rcas_v2x_bridge.radio import DEFAULT_GROUP
+from rcas_v2x_bridge.station import cam_packet
+
+TICK = os.sysconf('SC_CLK_TCK')
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process and its threads."""
+    fields = open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def tram_cam(station: int, t: float) -> CamFields:
+    return CamFields(station, 11, generation_delta_time(t), 49.82 + station * 1e-5, 18.25, position_confidence_m=1.0,
+                     heading_deg=72.0, speed_mps=10.0 + station % 7, vehicle_length_m=31.4, vehicle_width_m=2.4,
+                     longitudinal_acceleration_mps2=0.0, vehicle_role=None)
+
+
+def bridge_process(port: int) -> subprocess.Popen:
+    cmd = [sys.executable, '-m', 'rcas_v2x_bridge.node', '--ros-args', '-p', 'radio:=udp',
+           '-p', f'radio_port:={port}', '-p', 'station_id:=1', '-r', '__ns:=/bench']
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams: int,
+            seconds: float) -> tuple[int, int, float, float]:
+    """Send CAMs of ``trams`` stations at 10 Hz for ``seconds``; (sent, received, CPU %, send lag)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
+    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+    got.clear()
+    sent, worst_lag = 0, 0.0
+    cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
+    for k in range(int(seconds * 10)):
+        slot = wall0 + 0.1 * k
+        for i in range(trams):
+            due = slot + 0.1 * i / trams            # stations spread over the 100 ms
+            while (left := due - time.monotonic()) > 0:
+                rclpy.spin_once(node, timeout_sec=min(left, 0.002))
+            worst_lag = max(worst_lag, time.monotonic() - due)
+            sock.sendto(cam_packet(tram_cam(100 + i, time.time()), time.time()), (DEFAULT_GROUP, port))
+            sent += 1
+    cpu1, wall1 = cpu_s(proc.pid), time.monotonic()
+    deadline = time.monotonic() + 2.0
+    while len(got) < sent and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    sock.close()
+    return sent, len(got), 100.0 * (cpu1 - cpu0) / (wall1 - wall0), worst_lag
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--trams', type=int, nargs='+', default=[10, 50, 100, 200])
+    parser.add_argument('--seconds', type=float, default=10.0)
+    ns = parser.parse_args()
+
+    enc = []
+    for k in range(2000):
+        t0 = time.perf_counter()
+        cam_packet(tram_cam(100 + k % 100, 1.7e9 + k), 1.7e9 + k)
+        enc.append(time.perf_counter() - t0)
+    print(f'encode one CAM frame (UPER + GN + BTP): median {statistics.median(enc) * 1e6:.0f} us, '
+          f'95 % {sorted(enc)[int(0.95 * len(enc))] * 1e6:.0f} us')
+
+    port = 30000 + os.getpid() % 20000
+    rclpy.init()
+    node = Node('bridge_bench')
+    got: list[int] = []
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(Cam, '/bench/v2x/cam_received', lambda m: got.append(m.station_id), qos)
+    proc = bridge_process(port)
+    try:
+        # warm-up: until the bridge is up and its publisher matched
+        deadline = time.monotonic() + 20.0
+        while not got and time.monotonic() < deadline:
+            measure(node, got, proc, port, 1, 0.5)
+        if not got:
+            raise SystemExit('the bridge never published a CAM')
+        print('| trams x 10 Hz | CAMs/s | sent | published | dropped | bridge CPU [% of one core] | '
+              'CPU per CAM [us] | sender lag max [ms] |')
+        print('|---|---|---|---|---|---|---|---|')
+        for n in ns.trams:
+            sent, received, cpu, lag = measure(node, got, proc, port, n, ns.seconds)
+            rate = sent / ns.seconds
+            print(f'| {n} | {rate:.0f} | {sent} | {received} | {sent - received} | {cpu:.1f} | '
+                  f'{cpu / 100.0 / rate * 1e6:.0f} | {lag * 1e3:.1f} |')
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
