@@ -104,6 +104,7 @@ def test_follower_warns_and_the_leader_hears_its_denm_across_namespaces(air, tmp
     assert denms and denms[0].originating_station_id == 1001
     assert (denms[0].cause_code, denms[0].sub_cause_code) == (97, 1)
     assert {c.station_id for c in l_out['/tram_2/v2x/cam_received']} == {1001}
+    assert 'DENM from station 1001: longitudinal collision risk' in logs['leader']   # the driver display
     # what crossed the link, as each side captured it
     heard = [receive(gn) for _, gn in gn_packets(tmp_path / 'leader.pcap') if isinstance(gn, bytes)]
     assert any(r.denm is not None and r.denm.station_id == 1001 for r in heard)

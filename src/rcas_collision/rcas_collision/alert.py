@@ -60,3 +60,19 @@ def dominant_frequency(data: np.ndarray, sample_rate_hz: int) -> float:
     """The strongest frequency of a signal (for checking what was written)."""
     spectrum = np.abs(np.fft.rfft(data.astype(float) * np.hanning(len(data))))
     return float(np.fft.rfftfreq(len(data), 1.0 / sample_rate_hz)[int(np.argmax(spectrum))])
+
+
+# The DENM causes a tram driver display names (EN 302 637-3 / CDD causeCode, subCauseCode).
+DENM_CAUSES = {
+    (97, 0): 'collision risk', (97, 1): 'longitudinal collision risk', (97, 2): 'crossing collision risk',
+    (97, 3): 'lateral collision risk', (97, 4): 'collision risk with a vulnerable road user',
+    (3, 0): 'roadworks', (94, 0): 'stationary vehicle', (99, 0): 'dangerous situation',
+    (95, 0): 'emergency vehicle approaching',
+}
+
+
+def denm_text(station_id: int, cause_code: int, sub_cause_code: int, cancelled: bool) -> str:
+    """One display line for a received DENM event."""
+    cause = (DENM_CAUSES.get((cause_code, sub_cause_code)) or DENM_CAUSES.get((cause_code, 0))
+             or f'cause {cause_code}/{sub_cause_code}')
+    return f'DENM from station {station_id}: {cause}' + (' -- cancelled' if cancelled else '')

@@ -1,6 +1,7 @@
 """Driver alert node: sounds the warning tone, and a low tone when the system cannot judge.
 
 Subscribes:  collision/warning  rcas_msgs/CollisionWarning
+             v2x/denm_received  rcas_msgs/Denm (shown once per event and when it ends)
 Plays the tone with `aplay` when the machine has a sound card; otherwise writes
 it as a WAV file into `output_dir` and names the file in its log.
 """
@@ -14,9 +15,9 @@ from pathlib import Path
 
 from rclpy.node import Node
 
-from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, write_wav
+from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, denm_text, write_wav
 from rcas_common import ros
-from rcas_msgs.msg import CollisionWarning
+from rcas_msgs.msg import CollisionWarning, Denm
 
 
 def has_audio_output() -> bool:
@@ -35,7 +36,10 @@ class DriverAlertNode(Node):
         self.level = CollisionWarning.LEVEL_NONE
         self.degraded = False
         self.alerts: list[Path] = []
+        self.denm_events: dict[tuple[int, int], bool] = {}   # actionID -> ended
+        self.display: list[str] = []
         self.create_subscription(CollisionWarning, 'collision/warning', self.on_warning, ros.STATE_QOS)
+        self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
         self.get_logger().info('alerts play on the sound card' if self.audio
                                else f'no sound card: alerts are written to {self.output_dir}')
 
@@ -51,6 +55,17 @@ class DriverAlertNode(Node):
             self.sound(WARNING_TONE, f'warning_{stamp}.wav')
         self.degraded = not w.judged
         self.level = w.level
+
+    def on_denm(self, d: Denm) -> None:
+        """Other stations' DENMs: a line when an event starts and when it ends, not per repetition."""
+        action = (d.originating_station_id, d.sequence_number)
+        ended = d.termination != Denm.TERMINATION_NONE
+        if self.denm_events.get(action) == ended:
+            return
+        self.denm_events[action] = ended
+        line = denm_text(d.originating_station_id, d.cause_code, d.sub_cause_code, ended)
+        self.display.append(line)
+        self.get_logger().warning(line)
 
     def sound(self, tone: Tone, name: str) -> None:
         path = write_wav(tone, self.output_dir / name)

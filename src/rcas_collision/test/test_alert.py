@@ -15,7 +15,7 @@ from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, dominant_frequency
 from rcas_collision.alert_node import DriverAlertNode
 from rcas_common import ros
 from rcas_common.testing import ros_context, spin_until
-from rcas_msgs.msg import CollisionWarning
+from rcas_msgs.msg import CollisionWarning, Denm
 
 
 def test_tone_frequency_and_duration_from_the_samples():
@@ -54,5 +54,28 @@ def test_node_writes_the_tone_on_a_new_warning_and_on_degraded(tmp_path):
             assert len(data) / 16000 == pytest.approx(WARNING_TONE.duration_s, abs=1e-3)
             assert dominant_frequency(data, 16000) == pytest.approx(2800.0, rel=0.01)
         assert math.isclose(len(list(tmp_path.glob('*.wav'))), 2)
+        node.destroy_node()
+        probe.destroy_node()
+
+
+def test_received_denms_are_shown_once_per_event_and_when_they_end():
+    with ros_context() as ctx:
+        node = DriverAlertNode(context=ctx, namespace='/t_denm', parameter_overrides=[Parameter('play', value=False)])
+        probe = Node('probe', context=ctx)
+        pub = probe.create_publisher(Denm, '/t_denm/v2x/denm_received', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        for seq, termination in ((1, Denm.TERMINATION_NONE),) * 3 + ((1, Denm.TERMINATION_IS_CANCELLATION),
+                                                                   (2, Denm.TERMINATION_NONE)):
+            d = Denm()
+            d.originating_station_id, d.sequence_number, d.termination = 1001, seq, termination
+            d.cause_code, d.sub_cause_code = 97, 1
+            pub.publish(d)
+        assert spin_until(ex, lambda: len(node.display) == 3)
+        assert node.display == ['DENM from station 1001: longitudinal collision risk',
+                                'DENM from station 1001: longitudinal collision risk -- cancelled',
+                                'DENM from station 1001: longitudinal collision risk']
         node.destroy_node()
         probe.destroy_node()

@@ -13,7 +13,7 @@ import pytest
 from rcas_common.paths import shared_data_dir
 from rcas_v2x_bridge.cam_codec import CamFields, CodecError
 from rcas_v2x_bridge.denm_codec import DenmFields, decode_denm, encode_denm
-from rcas_v2x_bridge.geonet import decode_packet, gn_mid
+from rcas_v2x_bridge.geonet import HT_TSB, decode_packet, gn_mid
 from rcas_v2x_bridge.its import (
     generation_delta_time,
     generation_time_from_delta,
@@ -172,3 +172,14 @@ def test_pcap_writer_output_reads_back_as_ethernet_gn(tmp_path):
     (t, gn), = list(gn_packets(tmp_path / 'out.pcap'))
     assert t == pytest.approx(T, abs=1e-6) and gn == data
     assert math.isclose(receive(gn).cam.speed_mps, 10.83)
+
+
+def test_topologically_scoped_broadcast_is_received():
+    """A multi-hop TSB packet (sequence number + source vector, no area) carries a CAM as well."""
+    shb = cam_packet(tram_cam(), T)
+    basic, common, pv, rest = shb[:4], bytearray(shb[4:12]), shb[12:36], shb[40:]
+    common[1] = HT_TSB
+    tsb = basic + bytes(common) + struct.pack('>HH', 77, 0) + pv + rest
+    r = receive(tsb)
+    assert r.packet.header_type == HT_TSB and r.packet.sequence_number == 77
+    assert r.cam.station_id == 1001 and r.packet.source.mid == gn_mid(1001)
