@@ -70,7 +70,7 @@ def structural_flips(data: bytes, header_type: int) -> list[bytes]:
 
 def malformed(rng: random.Random, t: float) -> list[bytes]:
     cam, denm, signed = valid_frames(t)
-    frames = [bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 400))) for _ in range(3000)]
+    frames = [bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 400))) for _ in range(4000)]
     frames += [bytes([0x11]) + bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 200)))
                for _ in range(1500)]                                   # a plausible first byte
     for valid in (cam, denm, *signed):
