@@ -38,13 +38,13 @@ def test_graph_warns_as_early_as_the_truth(name, tmp_path):
     assert out.warnings > 0 and out.min_gap_m > 0.0  # the recorded driver stopped short
     bag = write_conflict_bag(depot, out, tmp_path / name, seed=7)
     assert bag > 0
-    params = tmp_path / 'p.yaml'
-    params.write_text('/**/collision:\n  ros__parameters:\n    safety_margin_m: 1.0\n')
-    replay_bag(tmp_path / name, tmp_path / 'out', NS, params_file=params)
+    # the bundled tram.yaml (antenna offset, track, direction), d_s as in the closed loop
+    replay_bag(tmp_path / name, tmp_path / 'out', NS, overrides={'collision': ['safety_margin_m:=1.0']})
     warnings = read_decoded(tmp_path / 'out', [f'{NS}/collision/warning'])[f'{NS}/collision/warning']
     first = next(to_sec(w.header.stamp) - T0 for w in warnings if w.level == 2)
     print(f'{name}: warning on the true states at {out.first_warning_s:.1f} s, '
           f'from the graph on noisy sensors at {first:.1f} s; least true gap {out.min_gap_m:.2f} m')
-    # Measured: 0.3-0.5 s later than on the true states (estimation noise, CAM age, one tick).
-    # At 11-14 m/s that is 4-7 m, which d_s (or use_upper_bound) must cover in deployment.
+    # Measured: 0.2-0.4 s later than on the true states (a 0.4 m/s low speed estimate, the
+    # estimate's position noise); the closed loop with the graph in it (test_closed_loop.py)
+    # shows what covers it.
     assert first <= out.first_warning_s + 0.6

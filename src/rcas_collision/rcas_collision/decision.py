@@ -54,6 +54,9 @@ class DecisionConfig:
             (parallel tracks run 3-6 m apart centre to centre).
         lost_after_s: A tram whose last CAM is older is lost: degraded while it matters.
         lookahead_s: T_look, one decision period (0: eq. 3 exactly).
+        uncertainty_sigmas: k: d_s grows by k standard deviations of the separation
+            (own position and speed from the estimate's covariance, the other's from its
+            CAM confidences); 0 judges the estimate as exact, like the paper.
     """
 
     reaction_time_s: float = 1.0
@@ -67,10 +70,11 @@ class DecisionConfig:
     max_tram_speed_mps: float = 80.0 / 3.6
     other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
     min_branch_probability: float = 0.9
+    uncertainty_sigmas: float = 0.0
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
-        require(self, ('safety_margin_m', 'lookahead_s'), DecisionError, allow_zero=True)
+        require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
                        'other_braking_mps2'), DecisionError)
 
@@ -88,6 +92,8 @@ class Own:
     status: str = ''
     branch_probability: float = 1.0
     length_m: float = 15.1
+    position_std_m: float = 0.0     # 1-sigma of s, from the estimate's covariance
+    speed_std_mps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -102,6 +108,8 @@ class Other:
     speed_mps: float
     length_m: float
     accel_mps2: float = 0.0  # its longitudinal acceleration from the CAM (braking < 0)
+    position_std_m: float = 0.0   # 1-sigma, from the CAM's 95 % confidence
+    speed_std_mps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -320,13 +328,28 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
                         f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s', **terms)
     if not placed:
         return Decision(LEVEL_NONE, TYPE_NONE, True, 'no tram on my paths ahead', **terms)
-    def judged(p: Placed) -> tuple[float, float, float]:
-        """(separation less the lookahead, closing speed, lookahead distance) of one tram."""
+    by_id = {o.station_id: o for o in fresh}
+    # how much my stopping point moves per m/s of speed error: t_r + d(d_br)/dv ~ t_r + 2 d_br / v
+    sensitivity = config.reaction_time_s + (2.0 * braking_distance_m / v if v > 0.1 else 0.0)
+    t_stop = float(my_t[-1])
+
+    def judged(p: Placed) -> tuple[float, float, float, float]:
+        """(separation less lookahead and uncertainty, closing speed, lookahead, uncertainty
+        margin) of one tram."""
         closing = v - p.other_speed_mps if p.collision_type != TYPE_FLANK else v
         lookahead = max(closing, 0.0) * config.lookahead_s
-        return min_separation(p, my_t, my_s, config, own.length_m) - lookahead, closing, lookahead
+        widen = 0.0
+        if config.uncertainty_sigmas > 0.0:
+            o = by_id[p.station_id]
+            sigma = math.sqrt(own.position_std_m ** 2 + o.position_std_m ** 2
+                              + (sensitivity * own.speed_std_mps) ** 2 + (t_stop * o.speed_std_mps) ** 2)
+            widen = config.uncertainty_sigmas * sigma
+        sep = min_separation(p, my_t, my_s, config, own.length_m) - lookahead - widen
+        return sep, closing, lookahead, widen
 
-    worst, (worst_sep, closing, lookahead) = min(((p, judged(p)) for p in placed), key=lambda x: x[1][0])
+    worst, (worst_sep, closing, lookahead, widen) = min(((p, judged(p)) for p in placed),
+                                                        key=lambda x: x[1][0])
+    terms['safety_margin_m'] = config.safety_margin_m + widen
     margin = worst_sep - config.safety_margin_m
     if margin <= 0.0:
         level = LEVEL_WARNING

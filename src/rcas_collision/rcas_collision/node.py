@@ -33,6 +33,10 @@ from rcas_common.track_map import default_map_path, load_map
 from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
+UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
+UNKNOWN_SPEED_STD_MPS = 0.5
+
+
 class CollisionNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('collision', **kwargs)
@@ -59,6 +63,9 @@ class CollisionNode(Node):
             'use_upper_bound': (False, ros.plain_param(
                 "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
             'denm_validity_s': (2.0, ros.float_param('validityDuration of the requested DENM', 0.5, 600.0)),
+            'uncertainty_sigmas': (0.0, ros.float_param(
+                'k: widen d_s by k sigma of the separation (own covariance, the CAM confidences); '
+                '0: the paper', 0.0, 5.0)),
         })
         self.map = load_map(p['map_file'] or default_map_path())
         self.config = DecisionConfig(
@@ -66,7 +73,7 @@ class CollisionNode(Node):
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
             lookahead_s=p['lookahead_s'], stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
             max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
-            min_branch_probability=p['min_branch_probability'])
+            min_branch_probability=p['min_branch_probability'], uncertainty_sigmas=p['uncertainty_sigmas'])
         self.length_m = p['vehicle_length_m']
         self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
         self.input_timeout_s = p['input_timeout_s']
@@ -99,9 +106,13 @@ class CollisionNode(Node):
             self.judge(state, pred)
 
     def on_cam(self, cam: Cam) -> None:
+        # CAM confidences are 95 % bounds (2 sigma); unavailable: a plain GNSS receiver's.
+        pos_std = cam.position_confidence_m / 2 if math.isfinite(cam.position_confidence_m) else UNKNOWN_POSITION_STD_M
+        speed_std = cam.speed_confidence_mps / 2 if math.isfinite(cam.speed_confidence_mps) else UNKNOWN_SPEED_STD_MPS
         self.others[cam.station_id] = Other(
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
-            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2)
+            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,
+            pos_std, speed_std)
 
     def on_prediction(self, pred: BrakingPrediction) -> None:
         key = (pred.header.stamp.sec, pred.header.stamp.nanosec)
@@ -120,7 +131,8 @@ class CollisionNode(Node):
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
                   state.direction or 1, state.valid, state.status,
-                  state.branch_probability if state.hypotheses else 1.0, self.length_m)
+                  state.branch_probability if state.hypotheses else 1.0, self.length_m,
+                  math.sqrt(max(state.covariance[0], 0.0)), math.sqrt(max(state.covariance[4], 0.0)))
         d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
         t_br = np.array([p.t_s for p in pred.trajectory])
         s_br = np.array([p.s_m for p in pred.trajectory])

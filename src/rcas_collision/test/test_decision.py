@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from pyproj import Geod
@@ -74,6 +75,20 @@ def test_safety_margin_adds(depot):
     cfg = DecisionConfig(safety_margin_m=15.0, lookahead_s=0.0)
     assert decide(own(), 60.0, True, [other_at(depot, 600.0)], depot, CFG).level != LEVEL_WARNING
     assert decide(own(), 60.0, True, [other_at(depot, 600.0)], depot, cfg).level == LEVEL_WARNING
+
+
+def test_uncertainty_widens_d_s_by_k_sigma_of_the_separation(depot):
+    # own sigma_s 0.6 m, sigma_v 0.2 m/s; the leader's CAM 0.8 m; v = 10 m/s, d_br = 50 m:
+    # sigma = sqrt(0.6^2 + 0.8^2 + ((1 + 2*50/10) * 0.2)^2) = sqrt(0.36 + 0.64 + 4.84)
+    me = replace(own(), position_std_m=0.6, speed_std_mps=0.2)
+    leader = replace(other_at(depot, 600.0), position_std_m=0.8)
+    plain = decide(me, 50.0, True, [leader], depot, CFG)
+    widened = decide(me, 50.0, True, [leader], depot, replace(CFG, uncertainty_sigmas=2.0, safety_margin_m=1.0))
+    sigma = math.sqrt(0.36 + 0.64 + 4.84)
+    assert widened.safety_margin_m == pytest.approx(1.0 + 2.0 * sigma)
+    assert widened.margin_m == pytest.approx(plain.margin_m - 1.0 - 2.0 * sigma)
+    # k = 0 ignores the covariances: eq. 3 exactly
+    assert decide(me, 50.0, True, [leader], depot, CFG).margin_m == pytest.approx(84.9 - 60.0, abs=0.01)
 
 
 def test_tram_on_a_parallel_track_never_matters(depot):
