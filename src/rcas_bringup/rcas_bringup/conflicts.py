@@ -45,7 +45,7 @@ class Outcome:
     degraded_s: float = 0.0
     last_judged: bool = True
     levels: list[int] = field(default_factory=list)
-    # per 100 ms tick: (t, my track, s, v, a, other's track, s, direction, v, a, CAM sent)
+    # per 100 ms tick: (t, my track, s, direction, v, a, other's track, s, direction, v, a, CAM sent)
     trace: list[tuple] = field(default_factory=list)
 
 
@@ -65,67 +65,163 @@ def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str
 DEPLOYED = DecisionConfig(safety_margin_m=1.0)
 
 
+class World:
+    """The true motion of both trams of a conflict, and the other's CAMs.
+
+    Both closed loops use it: the decision on the true states (:func:`run_conflict`) and
+    the node graph on noisy sensors (:mod:`rcas_bringup.closed_loop`).
+    """
+
+    def __init__(self, track_map: TrackMap, c: Conflict, tram: TramType, length_m: float = 15.1) -> None:
+        self.map, self.c, self.tram, self.length_m = track_map, c, tram, length_m
+        self.t = 0.0
+        self.d_me, self.v_me = 0.0, c.my_speed_mps
+        self.d_o, self.v_o = 0.0, c.other_speed_mps
+        self.brake_me_at = math.inf
+        self.brake_o_at = c.other_brakes_at_s
+        self.last_cam: Other | None = None
+        self.min_gap_m = math.inf
+
+    @property
+    def running(self) -> bool:
+        return self.t < self.c.duration_s and (self.v_me > 0.0 or self.t < 1.0)
+
+    def mine(self) -> tuple[str, float, int, float, float]:
+        return _position(self.map, self.c.my_path, self.d_me)
+
+    def theirs(self) -> tuple[str, float, int, float, float]:
+        return _position(self.map, self.c.other_path, self.d_o)
+
+    def cam(self) -> Other | None:
+        """The CAM the other sends now, if one is due."""
+        c, t = self.c, self.t
+        if t >= c.cams_stop_at_s or (self.last_cam is not None and t - self.last_cam.t < c.cam_period_s - 1e-9):
+            return None
+        otid, os_, odir, _, _ = self.theirs()
+        p = self.map.point_at(otid, os_, odir)
+        braking = t >= self.brake_o_at and self.v_o > 0.0
+        self.last_cam = Other(2, t, p.latitude_deg, p.longitude_deg, p.heading_deg, self.v_o, self.length_m,
+                              -c.other_decel_mps2 if braking else 0.0, 0.25, 0.25)
+        return self.last_cam
+
+    def driver_brakes(self, at_s: float) -> None:
+        self.brake_me_at = min(self.brake_me_at, at_s)
+
+    def other_brakes(self, at_s: float) -> None:
+        self.brake_o_at = min(self.brake_o_at, at_s)
+
+    def accelerations(self) -> tuple[float, float]:
+        t, tram = self.t, self.tram
+        a_me = 0.0
+        if t >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
+            a_me = quasi_static_accel(self.v_me, torque_after(t - self.brake_me_at, 0.0, tram.brake_torque_nm, tram),
+                                      tram)
+        a_o = -self.c.other_decel_mps2 if t >= self.brake_o_at and self.v_o > 0.0 else 0.0
+        return a_me, a_o
+
+    def gap(self) -> float:
+        """The distance between the two fronts less the leading tram's length (head-on:
+        front to front)."""
+        _, _, _, x, y = self.mine()
+        _, _, _, ox, oy = self.theirs()
+        return math.hypot(ox - x, oy - y) - (0.0 if self.c.other_reacts_to_denm else self.length_m)
+
+    def advance(self, dt: float = 0.1) -> None:
+        """Both trams' motion over one decision period, in 10 ms steps."""
+        tram = self.tram
+        for k in range(10):
+            tk, h = self.t + k * dt / 10, dt / 10
+            v0 = self.v_me
+            if tk >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
+                torque = torque_after(tk - self.brake_me_at, 0.0, tram.brake_torque_nm, tram)
+                self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram) * h, 0.0)
+            self.d_me += 0.5 * (v0 + self.v_me) * h
+            v0 = self.v_o
+            if tk >= self.brake_o_at - 1e-9 and self.v_o > 0.0:
+                self.v_o = max(self.v_o - self.c.other_decel_mps2 * h, 0.0)
+            self.d_o += 0.5 * (v0 + self.v_o) * h
+        self.t = round(self.t + dt, 6)
+
+
 def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
                  config: DecisionConfig = DEPLOYED, length_m: float = 15.1) -> Outcome:
-    dt = 0.1
+    """The closed loop on the true states: the decision core judges every 0.1 s."""
     out = Outcome()
     latch = WarningLatch()
-    d_me, v_me = 0.0, c.my_speed_mps
-    d_o, v_o = 0.0, c.other_speed_mps
-    brake_me_at = math.inf
-    brake_o_at = c.other_brakes_at_s
-    last_cam: Other | None = None
-    t = 0.0
-    while t < c.duration_s and (v_me > 0.0 or t < 1.0):
-        tid, s, direction, x, y = _position(track_map, c.my_path, d_me)
-        otid, os_, odir, ox, oy = _position(track_map, c.other_path, d_o)
-        cam_sent = t < c.cams_stop_at_s and (last_cam is None or t - last_cam.t >= c.cam_period_s - 1e-9)
-        if cam_sent:
-            p = track_map.point_at(otid, os_, odir)
-            braking = t >= brake_o_at and v_o > 0.0
-            last_cam = Other(2, t, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, length_m,
-                             -c.other_decel_mps2 if braking else 0.0)
-        traj = predict_braking(v_me, tram)
-        own = Own(t, tid, s, v_me, direction, True, length_m=length_m)
-        dec = latch.apply(t, decide(own, traj.stopping_distance_m, True, [last_cam] if last_cam else [],
-                                    track_map, config, traj.t, traj.s))
+    w = World(track_map, c, tram, length_m)
+    while w.running:
+        t = w.t
+        tid, s, direction, _, _ = w.mine()
+        otid, os_, odir, _, _ = w.theirs()
+        cam = w.cam()
+        traj = predict_braking(w.v_me, tram)
+        own = Own(t, tid, s, w.v_me, direction, True, length_m=length_m)
+        others = [w.last_cam] if w.last_cam else []
+        dec = latch.apply(t, decide(own, traj.stopping_distance_m, True, others, track_map, config,
+                                    traj.t, traj.s))
         out.levels.append(dec.level)
         out.last_judged = dec.judged
         if not dec.judged:
-            out.degraded_s += dt
+            out.degraded_s += 0.1
         if dec.level == LEVEL_WARNING:
             out.warnings += 1
             if math.isnan(out.first_warning_s):
                 out.first_warning_s = t
-                brake_me_at = min(brake_me_at, t + config.reaction_time_s)
+                w.driver_brakes(t + config.reaction_time_s)
                 if c.other_reacts_to_denm:
-                    brake_o_at = min(brake_o_at, t + config.reaction_time_s)
-        # the gap: distance between the two fronts less the leading tram's length
-        out.min_gap_m = min(out.min_gap_m, math.hypot(ox - x, oy - y) - (length_m if not c.other_reacts_to_denm else 0.0))
-        a_me = 0.0
-        if t >= brake_me_at - 1e-9 and v_me > 0.0:
-            a_me = quasi_static_accel(v_me, torque_after(t - brake_me_at, 0.0, tram.brake_torque_nm, tram), tram)
-        a_o = -c.other_decel_mps2 if t >= brake_o_at and v_o > 0.0 else 0.0
-        out.trace.append((t, tid, s, v_me, a_me, otid, os_, odir, v_o, a_o, cam_sent))
-        # motion, in 10 ms steps between the 100 ms decisions
-        for k in range(10):
-            tk, h = t + k * dt / 10, dt / 10
-            v0 = v_me
-            if tk >= brake_me_at - 1e-9 and v_me > 0.0:
-                torque = torque_after(tk - brake_me_at, 0.0, tram.brake_torque_nm, tram)
-                v_me = max(v_me + quasi_static_accel(v_me, torque, tram) * h, 0.0)
-            d_me += 0.5 * (v0 + v_me) * h
-            v0 = v_o
-            if tk >= brake_o_at - 1e-9 and v_o > 0.0:
-                v_o = max(v_o - c.other_decel_mps2 * h, 0.0)
-            d_o += 0.5 * (v0 + v_o) * h
-        t = round(t + dt, 6)
+                    w.other_brakes(t + config.reaction_time_s)
+        out.min_gap_m = min(out.min_gap_m, w.gap())
+        a_me, a_o = w.accelerations()
+        out.trace.append((t, tid, s, direction, w.v_me, a_me, otid, os_, odir, w.v_o, a_o, cam is not None))
+        w.advance()
     return out
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """The follower's sensors as the scenario bags carry them."""
+
+    gnss_std_m: float = 5.0
+    tacho_std_mps: float = 0.5
+    imu_std_mps2: float = 0.3
+    antenna_offset_m: float = 2.0
+    other_id: int = 1002
+    length_m: float = 15.1
+
+
+def tick_messages(track_map: TrackMap, k: int, row: tuple, warned: bool, rng, t0: float,
+                  namespace: str, model: SensorModel = SensorModel()) -> list[tuple[str, int, object]]:
+    """What one 100 ms tick of a conflict puts into the bag: GNSS, IMU, (2 Hz) tachograph,
+    the other's CAM bytes when it sends one (1 ms later: the radio), and the ground truth."""
+    from rcas_bringup import sensors
+
+    t, tid, s, direction, v, a, otid, os_, odir, v_o, a_o, cam_sent = row
+    t_unix = t0 + t
+    ns = int(round(t_unix * 1e9))
+    x, y, _ = track_map.xy_at(tid, s - direction * model.antenna_offset_m)   # the antenna, behind the front
+    lat, lon = track_map.to_latlon(x + rng.normal(0, model.gnss_std_m), y + rng.normal(0, model.gnss_std_m))
+    msgs: list[tuple[str, int, object]] = [
+        (f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, model.gnss_std_m)),
+        (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, a + rng.normal(0, model.imu_std_mps2),
+                                                          model.imu_std_mps2))]
+    if k % 5 == 0:
+        speed = 0.0 if v == 0.0 else max(v + rng.normal(0, model.tacho_std_mps), 0.0)
+        msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
+    if cam_sent:
+        p = track_map.point_at(otid, os_, odir)
+        msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(
+            t_unix, model.other_id, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, model.length_m,
+            accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5))))
+    ox, oy, _ = track_map.xy_at(otid, os_)
+    mx, my, _ = track_map.xy_at(tid, s)
+    msgs.append((f'{namespace}/truth/state', ns, sensors.ground_truth(
+        t_unix, tid, s, v, a, math.hypot(ox - mx, oy - my) - model.length_m, warned, a < 0.0)))
+    return msgs
 
 
 def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
                        start_unix_s: float = 1_591_000_000.0, namespace: str = '/tram_1',
-                       antenna_offset_m: float = 2.0, length_m: float = 15.1):
+                       model: SensorModel = SensorModel()):
     """The follower's sensors and the other's CAMs of a closed-loop run, as a rosbag2 (MCAP).
 
     The recorded driver braked t_r after the decision warned on the *true* states; a
@@ -133,31 +229,13 @@ def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
     """
     import numpy as np
 
-    from rcas_bringup import sensors
     from rcas_bringup.bags import write_bag
 
     rng = np.random.default_rng(seed)
     msgs = []
     warned = False
-    for k, (t, tid, s, v, a, otid, os_, odir, v_o, a_o, cam_sent) in enumerate(out.trace):
-        t_unix = start_unix_s + t
-        ns = int(round(t_unix * 1e9))
-        x, y, _ = track_map.xy_at(tid, s - antenna_offset_m)
-        lat, lon = track_map.to_latlon(x + rng.normal(0, 5.0), y + rng.normal(0, 5.0))
-        msgs.append((f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, 5.0)))
-        msgs.append((f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, a + rng.normal(0, 0.3), 0.3)))
-        if k % 5 == 0:
-            speed = 0.0 if v == 0.0 else max(v + rng.normal(0, 0.5), 0.0)
-            msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
-        if cam_sent:
-            p = track_map.point_at(otid, os_, odir)
-            msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(
-                t_unix, 1002, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, length_m,
-                accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5))))
+    for k, row in enumerate(out.trace):
         warned = warned or out.levels[k] == LEVEL_WARNING
-        ox, oy, _ = track_map.xy_at(otid, os_)
-        mx, my, _ = track_map.xy_at(tid, s)
-        msgs.append((f'{namespace}/truth/state', ns, sensors.ground_truth(
-            t_unix, tid, s, v, a, math.hypot(ox - mx, oy - my) - length_m, warned, a < 0.0)))
+        msgs += tick_messages(track_map, k, row, warned, rng, start_unix_s, namespace, model)
     msgs.sort(key=lambda m: m[1])
     return write_bag(path, msgs)
