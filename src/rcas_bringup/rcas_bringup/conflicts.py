@@ -35,6 +35,9 @@ class Conflict:
     cams_stop_at_s: float = math.inf
     duration_s: float = 200.0
     expect_conflict: bool = True          # False: it must never warn
+    # a flank conflict: (my, its) travel to the merging switch's conflict point; the gap is
+    # then measured along the shared track
+    merge_at_m: tuple[float, float] | None = None
 
 
 @dataclass
@@ -63,6 +66,7 @@ def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str
 # reacts in exactly t_r then stops exactly at the other tram. In deployment d_s > 0
 # ("must be set to warn the driver beforehand"); these scenarios use 1 m.
 DEPLOYED = DecisionConfig(safety_margin_m=1.0)
+TRAM_WIDTH_M = 2.48
 
 
 class World:
@@ -81,10 +85,21 @@ class World:
         self.brake_o_at = c.other_brakes_at_s
         self.last_cam: Other | None = None
         self.min_gap_m = math.inf
+        self.foul = (0.0, 0.0)
+        if c.merge_at_m is not None:
+            self.foul = (track_map.fouling_distance_m(c.my_path, c.merge_at_m[0], c.other_path[0].track_id),
+                         track_map.fouling_distance_m(c.other_path, c.merge_at_m[1], c.my_path[0].track_id))
 
     @property
     def running(self) -> bool:
-        return self.t < self.c.duration_s and (self.v_me > 0.0 or self.t < 1.0)
+        """Until I stand (after the first second); at a merge also until the other's rear
+        has passed it, since it may still come while I stand fouling the zone."""
+        if self.t >= self.c.duration_s:
+            return False
+        if self.c.merge_at_m is not None and self.v_o > 0.0 and \
+                self.d_o < self.c.merge_at_m[1] + self.length_m:
+            return True
+        return self.v_me > 0.0 or self.t < 1.0
 
     def mine(self) -> tuple[str, float, int, float, float]:
         return _position(self.map, self.c.my_path, self.d_me)
@@ -121,9 +136,26 @@ class World:
 
     def gap(self) -> float:
         """The distance between the two fronts less the leading tram's length (head-on:
-        front to front)."""
+        front to front; flank: along the shared track past the merge, negative when both
+        are in the conflict zone at once)."""
+        if self.c.merge_at_m is not None:
+            # along each path from where it starts to foul the other track (the same
+            # geometry the decision uses); the zone is blocked until the first one's rear
+            # has passed the merge
+            (x_me, z_me), (x_o, z_o) = ((self.d_me - self.c.merge_at_m[0] + self.foul[0], self.foul[0]),
+                                        (self.d_o - self.c.merge_at_m[1] + self.foul[1], self.foul[1]))
+            (x_l, z_l), (x_f, z_f) = sorted(((x_me, z_me), (x_o, z_o)), reverse=True)
+            if x_l <= 0.0:
+                return math.inf       # nobody in the zone yet: nothing to collide with
+            rear_past_merge = x_l - z_l - self.length_m
+            if rear_past_merge <= 0.0:
+                return -x_f           # the zone is blocked: negative when both are in it
+            return rear_past_merge - (x_f - z_f)   # then one follows the other on the shared track
         _, _, _, x, y = self.mine()
         _, _, _, ox, oy = self.theirs()
+        if not self.c.expect_conflict:
+            # no shared path (parallel, crossing tracks): only side by side could they touch
+            return math.hypot(ox - x, oy - y) - TRAM_WIDTH_M
         return math.hypot(ox - x, oy - y) - (0.0 if self.c.other_reacts_to_denm else self.length_m)
 
     def advance(self, dt: float = 0.1) -> None:
@@ -190,7 +222,8 @@ class SensorModel:
 
 
 def tick_messages(track_map: TrackMap, k: int, row: tuple, warned: bool, rng, t0: float,
-                  namespace: str, model: SensorModel = SensorModel()) -> list[tuple[str, int, object]]:
+                  namespace: str, model: SensorModel = SensorModel(),
+                  gap_m: float | None = None) -> list[tuple[str, int, object]]:
     """What one 100 ms tick of a conflict puts into the bag: GNSS, IMU, (2 Hz) tachograph,
     the other's CAM bytes when it sends one (1 ms later: the radio), and the ground truth."""
     from rcas_bringup import sensors
@@ -212,10 +245,12 @@ def tick_messages(track_map: TrackMap, k: int, row: tuple, warned: bool, rng, t0
         msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(
             t_unix, model.other_id, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, model.length_m,
             accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5))))
-    ox, oy, _ = track_map.xy_at(otid, os_)
-    mx, my, _ = track_map.xy_at(tid, s)
+    if gap_m is None:   # the leader's rear to my front
+        ox, oy, _ = track_map.xy_at(otid, os_)
+        mx, my, _ = track_map.xy_at(tid, s)
+        gap_m = math.hypot(ox - mx, oy - my) - model.length_m
     msgs.append((f'{namespace}/truth/state', ns, sensors.ground_truth(
-        t_unix, tid, s, v, a, math.hypot(ox - mx, oy - my) - model.length_m, warned, a < 0.0)))
+        t_unix, tid, s, v, a, gap_m, warned, a < 0.0)))
     return msgs
 
 

@@ -173,6 +173,25 @@ class GraphReplay:
             self.executor.remove_node(player)
             player.destroy_node()
 
+    def match(self, player: Player) -> None:
+        """Let the graph match the player's publishers before the first message."""
+        self._subscriber_counts = {t: self._subscribers(t) for t in [*player.pubs, '/clock']}
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() >= self._subscriber_counts[t] for t, p in player.pubs.items()):
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def deliver(self, player: Player, t_ns: int, batch: list[tuple[str, Any]], stats: ReplayStats) -> None:
+        """Advance /clock to t_ns, publish the batch (topic, raw CDR or message), and run the
+        graph until every consequence has been computed."""
+        player.publish_clock(t_ns)
+        expect: Counter[str] = Counter({'/clock': self._subscriber_counts['/clock']})
+        for topic, msg in batch:
+            player.pubs[topic].publish(msg)
+            expect[topic] += self._subscriber_counts[topic]
+        stats.messages_in += len(batch)
+        self.settle(expect, stats)
+
     def _spin_until(self, wall_deadline: float) -> None:
         """Paced replay: keep the graph running (live media, timers) until the deadline."""
         while (left := wall_deadline - time.monotonic()) > 0:
@@ -182,17 +201,11 @@ class GraphReplay:
               start_offset_s: float, start_at_wall_s: float | None = None
               ) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
         stats = ReplayStats()
-        # Let the graph match the player's publishers before the first message.
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline and not all(
-                p.get_subscription_count() >= self._subscribers(t) for t, p in player.pubs.items()):
-            self.executor.spin_once(timeout_sec=0.01)
+        self.match(player)
         first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
-        clock_subs = self._subscribers('/clock')
         wall0 = time.monotonic()
         if rate > 0.0 and start_at_wall_s is not None:
             wall0 += max(start_at_wall_s - time.time(), 0.0)
-        subscribers = {t: self._subscribers(t) for t in player.pubs}
         batch: list[BagMessage] = []
         # Messages sharing a log time go out as one batch together with the clock
         # advancing to that time, then the graph settles once. The executor runs the
@@ -207,14 +220,8 @@ class GraphReplay:
                 continue
             if rate > 0.0:
                 self._spin_until(wall0 + (m.t_ns - first_ns) * 1e-9 / rate)
-            player.publish_clock(m.t_ns)
-            expect: Counter[str] = Counter({'/clock': clock_subs})
-            for b in batch:
-                player.pubs[b.topic].publish(b.raw)
-                expect[b.topic] += subscribers[b.topic]
-            stats.messages_in += len(batch)
+            self.deliver(player, m.t_ns, [(b.topic, b.raw) for b in batch], stats)
             batch = []
-            self.settle(expect, stats)
         stats.wall_s = time.monotonic() - wall0
         stats.bag_duration_s = (messages[-1].t_ns - first_ns) * 1e-9
         stats.messages_out = len(player.recorded)

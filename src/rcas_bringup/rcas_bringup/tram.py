@@ -12,11 +12,13 @@ layout); Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,16 +40,37 @@ def default_params_file() -> Path:
     return share_file('rcas_bringup', 'config/tram.yaml')
 
 
+def override_file(node_name: str, overrides: Sequence[str]) -> Path:
+    """A parameter file of 'param:=value' overrides for one node.
+
+    rcl lets a file's ``/**/<node>`` entry win over a ``-p`` given after it, so an
+    override that must win is passed as a second ``--params-file`` (a later file does
+    win). Values are YAML, as with ``-p``. The file lives until this process exits.
+    """
+    lines = [f'/**/{node_name}:', '  ros__parameters:']
+    for item in overrides:
+        key, sep, value = item.partition(':=')
+        if not sep or not key:
+            raise ValueError(f'override {item!r} is not param:=value')
+        value = value.strip() or "''"   # an empty value: the empty string
+        lines.append(f'    {key.strip()}: {value}')
+    fd, name = tempfile.mkstemp(prefix=f'rcas_{node_name}_', suffix='.yaml')
+    with os.fdopen(fd, 'w') as f:
+        f.write('\n'.join(lines) + '\n')
+    atexit.register(lambda: Path(name).unlink(missing_ok=True))
+    return Path(name)
+
+
 def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,
-             overrides: Sequence[str] = ()) -> list[str]:
-    """The --ros-args of one node: namespace, parameter file, use_sim_time, -p overrides."""
+             overrides: Sequence[str] = (), node_name: str = '') -> list[str]:
+    """The --ros-args of one node: namespace, parameter file, use_sim_time, overrides."""
     args = ['--ros-args', '-r', f'__ns:={namespace}']
     if params_file is not None:
         args += ['--params-file', str(params_file)]
     if use_sim_time:
         args += ['-p', 'use_sim_time:=true']
-    for item in overrides:
-        args += ['-p', item]
+    if overrides:
+        args += ['--params-file', str(override_file(node_name or '*', overrides))]
     return args
 
 
@@ -69,7 +92,7 @@ def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | N
     for _pkg, _exe, name, target in NODES:
         module, cls = target.split(':')
         node_class = getattr(importlib.import_module(module), cls)
-        args = ros_args(namespace, params_file, use_sim_time, (overrides or {}).get(name, ()))
+        args = ros_args(namespace, params_file, use_sim_time, (overrides or {}).get(name, ()), name)
         nodes.append(node_class(context=context, cli_args=args))
     return nodes
 
@@ -116,7 +139,7 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
     try:
         for pkg, exe, name, _ in NODES:
             cmd = executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time,
-                                                  overrides.get(name, ()))
+                                                  overrides.get(name, ()), name)
             children.append(subprocess.Popen(cmd))
         while not stop and all(c.poll() is None for c in children):
             time.sleep(0.1)

@@ -11,7 +11,7 @@ import time
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from rcas_bringup.tram import NODES, parse_overrides
+from rcas_bringup.tram import NODES, create_nodes, parse_overrides
 from rcas_common import ros
 from rcas_common.testing import domain_for_this_process, ros_context, spin_until
 from rcas_msgs.msg import TramState
@@ -19,6 +19,24 @@ from rcas_msgs.msg import TramState
 
 def test_overrides_parse():
     assert parse_overrides(['collision.safety_margin_m:=5.0']) == {'collision': ['safety_margin_m:=5.0']}
+
+
+def test_overrides_win_over_the_parameter_file():
+    # tram.yaml sets /**/collision safety_margin_m and /**/estimator track_id; an override
+    # must win (rcl lets the file's node entry beat a plain -p, hence an override file)
+    with ros_context() as ctx:
+        nodes = create_nodes(ctx, '/t_ov', None, False, {
+            'collision': ['safety_margin_m:=1.5'], 'estimator': ['track_id:=', 'antenna_offset_m:=3.0'],
+            'v2x_bridge': ['radio:=udp', 'radio:=dds']})
+        got = {(n.get_name(), p): n.get_parameter(p).value for n in nodes
+               for p in ('safety_margin_m', 'track_id', 'antenna_offset_m', 'radio', 'station_id')
+               if n.has_parameter(p)}
+        for n in nodes:
+            n.destroy_node()
+    assert got[('collision', 'safety_margin_m')] == 1.5
+    assert got[('estimator', 'track_id')] == '' and got[('estimator', 'antenna_offset_m')] == 3.0
+    assert got[('v2x_bridge', 'radio')] == 'dds'           # the last one given
+    assert got[('estimator', 'station_id')] == 1001         # the file where nothing overrides
 
 
 def test_processes_mode_runs_four_nodes_and_stops_on_sigint():

@@ -140,7 +140,9 @@ class Placed:
     gap_m: float          # my front to its nearer end (rear-end, head-on) or to the conflict point (flank)
     other_speed_mps: float  # along my path: + moving away from me, - coming towards me
     collision_type: int
-    other_to_conflict_m: float = math.nan  # flank: its front to the conflict point
+    other_to_conflict_m: float = math.nan  # flank: its front to where it fouls my track
+    zone_m: float = 0.0        # flank: from my fouling point to the merge (where the tracks join)
+    other_zone_m: float = 0.0  # flank: the same on its side
     other_length_m: float = 0.0
     widened_m: float = 0.0   # how far a stale CAM moved it towards me
     other_accel_mps2: float = 0.0  # along its own motion: < 0 it is braking
@@ -213,18 +215,25 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
         for path in paths:
             d0 = 0.0
             for leg in path:
-                my_tracks.setdefault(leg.track_id, (d0, leg))
+                my_tracks.setdefault(leg.track_id, (d0, leg, path))
                 d0 += leg.length_m
         reach = other.speed_mps * 20.0 + 50.0
         for its_path in track_map.paths_ahead(proj.track_id, proj.s_m, other_dir, reach):
             d_other = 0.0
-            for leg in its_path:
+            for k, leg in enumerate(its_path):
                 if leg.track_id in my_tracks and leg.track_id != proj.track_id:
-                    d_mine, my_leg = my_tracks[leg.track_id]
-                    # the conflict point: where its path enters the shared track
+                    d_mine, my_leg, my_path = my_tracks[leg.track_id]
+                    # the merge: where its path enters the shared track; the conflict zone
+                    # starts earlier, where the two tracks come within a tram's clearance
                     d_mine += abs(leg.s_from - my_leg.s_from)
-                    cand = Placed(other.station_id, d_mine, -other.speed_mps, TYPE_FLANK,
-                                  other_to_conflict_m=max(d_other - other.speed_mps * age - widened, 0.0),
+                    its_before = its_path[k - 1].track_id if k > 0 else proj.track_id
+                    mine_foul = track_map.fouling_distance_m(my_path, d_mine, its_before)
+                    j = next(i for i, m in enumerate(my_path) if m.track_id == leg.track_id)
+                    my_before = my_path[j - 1].track_id if j > 0 else leg.track_id
+                    its_foul = track_map.fouling_distance_m(its_path, d_other, my_before)
+                    cand = Placed(other.station_id, max(d_mine - mine_foul, 0.0), -other.speed_mps, TYPE_FLANK,
+                                  other_to_conflict_m=max(d_other - its_foul - other.speed_mps * age - widened, 0.0),
+                                  zone_m=min(mine_foul, d_mine), other_zone_m=its_foul,
                                   other_length_m=other.length_m, widened_m=widened)
                     if best is None or cand.gap_m < best.gap_m:
                         best = cand
@@ -253,14 +262,16 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
         # I reach the conflict point: is the other there while I pass it?
         v_o = abs(placed.other_speed_mps)
         t_in = float(np.interp(placed.gap_m, my_s, my_t))
-        if stop_s > placed.gap_m + my_length_m:
-            t_out = float(np.interp(placed.gap_m + my_length_m, my_s, my_t))  # my rear clears it
+        clear = placed.gap_m + placed.zone_m + my_length_m   # my rear past the merge
+        if stop_s > clear:
+            t_out = float(np.interp(clear, my_s, my_t))
         else:
             # I stop fouling the merge: a tram arriving later than it needs to see me and
             # stop (t_r, then its braking) can stop itself.
             t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
         o_in = placed.other_to_conflict_m / v_o if v_o > 0 else math.inf
-        o_out = (placed.other_to_conflict_m + placed.other_length_m) / v_o if v_o > 0 else math.inf
+        o_out = ((placed.other_to_conflict_m + placed.other_zone_m + placed.other_length_m) / v_o
+                 if v_o > 0 else math.inf)
         return short if (o_in <= t_out and o_out >= t_in) else config.safety_margin_m + 1e-3
     v_o = placed.other_speed_mps
     if v_o >= 0.0:

@@ -21,7 +21,7 @@ from rcas_collision.decision import (
     Own,
     decide,
 )
-from rcas_common.track_map import TrackMap, default_map_path
+from rcas_common.track_map import Leg, TrackMap, default_map_path
 
 CFG = DecisionConfig(lookahead_s=0.0)  # the paper's eq. 3: t_r = 1 s, d_s = 0
 
@@ -211,14 +211,17 @@ def test_parallel_track_never_warns_however_close(net):
 def test_flank_at_a_merging_switch(net):
     # I drive 'straight' back towards the toe; the other comes down 'diverging' towards the
     # same toe: both paths join 'approach' there (a merge, from my side a trailing switch).
-    me = Own(100.0, 'straight', 40.0, 10.0, -1, True)
-    other = cam_on(net, 'diverging', 45.0, -1, 10.0)  # at the toe 4.5-6.0 s from now
-    d = decide(me, 35.0, True, [other], net, CFG)
-    assert d.collision_type == TYPE_FLANK and d.gap_m == pytest.approx(40.0, abs=0.5)
-    assert d.level == LEVEL_WARNING  # 45 m to stop, 40 m to the toe (at 4.9 s): it is there
-    assert decide(me, 29.0, True, [other], net, CFG).level != LEVEL_WARNING  # I stop 1 m short
-    far = cam_on(net, 'diverging', 140.0, -1, 5.0)  # it reaches the toe long after I passed
-    assert decide(me, 35.0, True, [far], net, CFG).level != LEVEL_WARNING
+    # The conflict zone starts where the tracks come within 3.5 m of each other.
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    assert 40.0 < foul < 50.0                          # a long, gentle turnout
+    me = Own(100.0, 'straight', 100.0, 10.0, -1, True)
+    other = cam_on(net, 'diverging', 105.0, -1, 10.0)  # at its fouling point 5.9 s from now
+    d = decide(me, 50.0, True, [other], net, CFG)
+    assert d.collision_type == TYPE_FLANK and d.gap_m == pytest.approx(100.0 - foul, abs=0.5)
+    assert d.level == LEVEL_WARNING  # 60 m to stop, 54.5 m to the zone (at 5.5 s): it is there
+    assert decide(me, 40.0, True, [other], net, CFG).level != LEVEL_WARNING  # I stop 4.5 m short
+    far = cam_on(net, 'diverging', 290.0, -1, 5.0)  # it reaches the zone long after I passed
+    assert decide(me, 50.0, True, [far], net, CFG).level != LEVEL_WARNING
 
 
 def test_warning_latch_holds_and_releases_with_hysteresis():

@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 from pyproj import CRS, Geod, Transformer
@@ -183,6 +183,7 @@ class TrackMap:
         if not tracks:
             raise TrackMapError('the map has no tracks')
         self.crs = crs
+        self._fouling: dict[tuple, float] = {}
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
         self.join_tolerance_m = join_tolerance_m
@@ -432,6 +433,33 @@ class TrackMap:
         u = (s - s0) / (s1 - s0)
         (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
         return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
+
+    def fouling_distance_m(self, path: Sequence[Leg], d_merge_m: float, other_track_id: str,
+                           separation_m: float = 3.5, step_m: float = 0.5, max_m: float = 120.0) -> float:
+        """How far before a merge (``d_merge_m`` along ``path``) a tram on ``path`` starts to
+        foul the other track: the last point behind the merge where the centrelines are
+        closer than ``separation_m`` (two tram widths' clearance, ~3.5 m). 0 when the
+        path comes from nowhere near it. Cached: the map does not change."""
+        key = (tuple(path), round(d_merge_m, 3), other_track_id, separation_m)
+        cached = self._fouling.get(key)
+        if cached is not None:
+            return cached
+        back = 0.0
+        while back < max_m and back < d_merge_m:
+            d = d_merge_m - back - step_m
+            leg_d = d
+            for leg in path:
+                if leg_d <= leg.length_m:
+                    x, y, _ = self.xy_at(leg.track_id, leg.s_from + leg.direction * leg_d)
+                    break
+                leg_d -= leg.length_m
+            else:
+                break
+            if self.project_on(other_track_id, x, y).distance_m >= separation_m:
+                break
+            back += step_m
+        self._fouling[key] = back
+        return back
 
     def point_at(self, track_id: str, s_m: float, direction: int = 1) -> TrackPoint:
         """WGS84 position, heading and altitude at s along a track.

@@ -1,0 +1,265 @@
+"""The closed loop with the node graph in it: does a driver who brakes t_r after the *graph's*
+warning stop short of the other tram?
+
+Every 100 ms the true motion (:class:`rcas_bringup.conflicts.World`) gives the
+follower's noisy sensors and, when due, the other tram's CAM bytes; they go into
+the tram's real nodes (one process, one executor, use_sim_time, the DDS radio,
+delivered like a bag replay). The driver brakes t_r after the first WARNING the
+graph publishes; a tram coming towards me brakes t_r after it receives my DENM
+(the bytes my bridge put on the air). Everything that went in and came out,
+with the ground truth, can be written to a rosbag2 recording.
+
+    ./rcas closed-loop [--scenario head_on_40kmh] [--bags out/closed_loop]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from rcas_braking.model import TramType
+from rcas_bringup.bags import write_bag
+from rcas_bringup.conflicts import LEVEL_WARNING, Conflict, Outcome, SensorModel, World, tick_messages
+from rcas_bringup.replay import RECORD_QOS, GraphReplay, Player, ReplayStats, output_topics
+from rcas_bringup.tram import create_nodes
+from rcas_common import ros
+from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
+from rcas_msgs.msg import CollisionWarning, RadioFrame
+from rcas_v2x_bridge.cam_codec import CodecError
+from rcas_v2x_bridge.station import receive
+
+T0 = 1_591_000_000.0
+INPUT_TOPICS = {
+    'gnss/fix': 'sensor_msgs/msg/NavSatFix',
+    'imu/data': 'sensor_msgs/msg/Imu',
+    'tacho/twist': 'geometry_msgs/msg/TwistStamped',
+    'truth/state': 'rcas_msgs/msg/GroundTruth',
+}
+
+# What the scenarios deploy (the paper's d_s = 0 judges the predictor, not a driver):
+# 1 m, widened by two sigma of the estimate and the CAM confidences.
+DEPLOYED = {'collision': ['safety_margin_m:=1.0', 'uncertainty_sigmas:=2.0']}
+
+
+@dataclass
+class LoopResult:
+    outcome: Outcome
+    stats: ReplayStats
+    first_denm_s: float = math.nan
+    recorded: int = 0
+
+
+class _Watcher(Node):
+    """The driver's eyes and the other tram's radio: the graph's warnings and my DENMs."""
+
+    def __init__(self, context: Any, namespace: str, station_id: int) -> None:
+        super().__init__('closed_loop_watcher', context=context)
+        self.station_id = station_id
+        self.warnings: list[CollisionWarning] = []
+        self.denm_t: list[float] = []
+        self.create_subscription(CollisionWarning, f'{namespace}/collision/warning', self.warnings.append,
+                                 RECORD_QOS)
+        self.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC, self.on_frame, RECORD_QOS)
+
+    def on_frame(self, frame: RadioFrame) -> None:
+        try:
+            got = receive(bytes(frame.data))
+        except CodecError:
+            return
+        if got.denm is not None and got.denm.station_id == self.station_id and got.denm.termination is None:
+            self.denm_t.append(ros.to_sec(frame.header.stamp))
+
+
+def _merge(*overrides: dict[str, Sequence[str]] | None) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for o in overrides:
+        for node, items in (o or {}).items():
+            out.setdefault(node, []).extend(items)
+    return out
+
+
+def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
+                    overrides: dict[str, Sequence[str]] | None = None, params_file: Path | None = None,
+                    namespace: str = '/tram_1', seed: int = 0, start_unix_s: float = T0,
+                    model: SensorModel = SensorModel(), reaction_time_s: float = 1.0,
+                    bag: Path | None = None, station_id: int = 1001) -> LoopResult:
+    """Run one conflict with the tram's node graph judging; return what happened.
+
+    Args:
+        overrides: Per node, 'param:=value' on top of the parameter file (the decision's
+            d_s and k, the map of a network scenario).
+        bag: Write inputs, outputs and ground truth here.
+    """
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    nodes: list[Any] = []
+    try:
+        nodes = create_nodes(context, namespace, params_file, use_sim_time=True,
+                             overrides=_merge({'v2x_bridge': ['radio:=dds']}, overrides))
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        topics = {f'{namespace}/{t}': m for t, m in INPUT_TOPICS.items()}
+        topics[ros.RADIO_FRAME_TOPIC] = 'rcas_msgs/msg/RadioFrame'
+        player = Player(context, topics, output_topics(namespace) if bag else {})
+        watcher = _Watcher(context, namespace, station_id)
+        executor.add_node(player)
+        executor.add_node(watcher)
+        graph = GraphReplay(context, executor, nodes)
+        graph.match(player)
+        stats = ReplayStats()
+        out = Outcome()
+        rng = np.random.default_rng(seed)
+        w = World(track_map, c, tram, model.length_m)
+        inputs: list[tuple[str, int, Any]] = []
+        warned = False
+        k = 0
+        while w.running:
+            t = w.t
+            tid, s, direction, _, _ = w.mine()
+            otid, os_, odir, _, _ = w.theirs()
+            cam = w.cam()
+            a_me, a_o = w.accelerations()
+            row = (t, tid, s, direction, w.v_me, a_me, otid, os_, odir, w.v_o, a_o, cam is not None)
+            gap = w.gap()
+            msgs = tick_messages(track_map, k, row, warned, rng, start_unix_s, namespace, model,
+                                 gap if math.isfinite(gap) else math.nan)
+            inputs += msgs
+            for t_ns, group in groupby(sorted(msgs, key=lambda m: m[1]), key=lambda m: m[1]):
+                graph.deliver(player, t_ns, [(topic, msg) for topic, _, msg in group], stats)
+            # The driver sees the graph's decision for this tick.
+            latest = watcher.warnings[-1] if watcher.warnings else None
+            level = latest.level if latest is not None else 0
+            out.levels.append(level)
+            out.last_judged = latest.judged if latest is not None else False
+            if latest is not None and not latest.judged:
+                out.degraded_s += 0.1
+            if level == LEVEL_WARNING:
+                out.warnings += 1
+                if not warned:
+                    warned = True
+                    out.first_warning_s = ros.to_sec(latest.header.stamp) - start_unix_s
+                    w.driver_brakes(out.first_warning_s + reaction_time_s)
+            if c.other_reacts_to_denm and watcher.denm_t:
+                w.other_brakes(watcher.denm_t[0] - start_unix_s + reaction_time_s)
+            out.min_gap_m = min(out.min_gap_m, gap)
+            out.trace.append(row)
+            w.advance()
+            k += 1
+        result = LoopResult(out, stats, watcher.denm_t[0] - start_unix_s if watcher.denm_t else math.nan)
+        if bag is not None:
+            result.recorded = write_bag(bag, sorted(inputs + list(player.recorded), key=lambda m: m[1]))
+        executor.remove_node(player)
+        executor.remove_node(watcher)
+        player.destroy_node()
+        watcher.destroy_node()
+        return result
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named conflict on a map, with the node overrides that map needs."""
+
+    name: str
+    map_file: str            # '' : the bundled depot track
+    conflict: Conflict
+    start_track: str = 'depot_1'
+    start_direction: int = 1
+
+    def overrides(self, base: dict[str, Sequence[str]] | None = None) -> dict[str, list[str]]:
+        extra: dict[str, list[str]] = {'estimator': [f'track_id:={self.start_track}',
+                                                     f'driving_direction:={self.start_direction}']}
+        if self.map_file:
+            for node in ('estimator', 'braking', 'collision'):
+                extra.setdefault(node, []).append(f'map_file:={self.map_file}')
+        return _merge(base, extra)
+
+
+def _depot(s_from: float, s_to: float) -> tuple[Leg, ...]:
+    return (Leg('depot_1', 1 if s_to > s_from else -1, s_from, s_to),)
+
+
+def scenarios() -> list[Scenario]:
+    """The conflict scenarios of the closed loop, each at several speeds."""
+    net = str(default_map_path('test_network.geojson'))
+    out = []
+    for kmh in (30, 50, 65):
+        out.append(Scenario(f'standing_leader_{kmh}kmh', '', Conflict(
+            'standing leader', _depot(50.0, 1000.0), kmh / 3.6, _depot(600.0, 1000.0), 0.0, duration_s=90.0)))
+    for kmh in (30, 50):
+        out.append(Scenario(f'slower_leader_{kmh}kmh', '', Conflict(
+            'slower leader', _depot(50.0, 1000.0), kmh / 3.6, _depot(300.0, 1000.0), 4.0, duration_s=90.0)))
+    for kmh in (30, 45):
+        out.append(Scenario(f'braking_leader_{kmh}kmh', '', Conflict(
+            'leader braking ahead', _depot(50.0, 1000.0), kmh / 3.6, _depot(140.0, 1000.0), kmh / 3.6,
+            other_brakes_at_s=8.0, other_decel_mps2=1.2, duration_s=90.0)))
+    for kmh in (20, 40):
+        out.append(Scenario(f'head_on_{kmh}kmh', '', Conflict(
+            'head-on, single track', _depot(50.0, 1000.0), kmh / 3.6, _depot(950.0, 0.0), 8.0,
+            other_reacts_to_denm=True, duration_s=90.0)))
+    mine = (Leg('straight', -1, 250.0, 0.0), Leg('approach', -1, 300.0, 0.0))
+    for kmh, d_other in ((25, 250.0), (40, 250.0), (40, 200.0)):
+        theirs = (Leg('diverging', -1, d_other, 0.0), Leg('approach', -1, 300.0, 0.0))
+        out.append(Scenario(f'flank_merge_{kmh}kmh_{d_other:.0f}m', net, Conflict(
+            'flank at a merging switch', mine, kmh / 3.6, theirs, kmh / 3.6, duration_s=90.0,
+            merge_at_m=(250.0, d_other)), 'straight', -1))
+    for kmh in (20, 40):
+        out.append(Scenario(f'parallel_track_{kmh}kmh', net, Conflict(
+            'passing on a parallel track', (Leg('approach', 1, 20.0, 300.0), Leg('straight', 1, 0.0, 300.0)),
+            kmh / 3.6, (Leg('parallel', -1, 500.0, 0.0),), kmh / 3.6, duration_s=30.0, expect_conflict=False),
+            'approach', 1))
+    out.append(Scenario('cams_stop_30kmh', '', Conflict(
+        'leader whose CAMs stop', _depot(50.0, 1000.0), 30 / 3.6, _depot(300.0, 1000.0), 0.0,
+        cams_stop_at_s=5.0, duration_s=25.0)))
+    return out
+
+
+def main(args: list[str] | None = None) -> int:
+    from rcas_braking.node import default_tram_type_file
+
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--scenario', action='append', help='only these (default: all); --list names them')
+    parser.add_argument('--list', action='store_true')
+    parser.add_argument('--bags', type=Path, default=None, help='write each run as a bag into this directory')
+    parser.add_argument('--seed', type=int, default=7)
+    ns = parser.parse_args(args)
+    chosen = [s for s in scenarios() if not ns.scenario or s.name in ns.scenario]
+    if ns.list:
+        print('\n'.join(s.name for s in chosen))
+        return 0
+    tram = TramType.from_yaml(default_tram_type_file())
+    print('| scenario | graph warns [s] | least true gap [m] | outcome |')
+    print('|---|---|---|---|')
+    collisions = 0
+    for s in chosen:
+        track_map = load_map(s.map_file or default_map_path())
+        r = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(DEPLOYED), seed=ns.seed,
+                            bag=ns.bags / s.name if ns.bags else None)
+        o = r.outcome
+        verdict = ('collision' if o.min_gap_m < 0.0 else 'stopped short' if s.conflict.expect_conflict
+                   else ('no warning' if o.warnings == 0 else 'FALSE WARNING'))
+        if s.conflict.cams_stop_at_s < math.inf:
+            verdict = 'degraded' if not o.last_judged else ('warning' if o.levels[-1] == LEVEL_WARNING else 'SILENT')
+        collisions += o.min_gap_m < 0.0
+        print(f'| {s.name} | {o.first_warning_s:.1f} | {o.min_gap_m:.2f} | {verdict} |')
+    print(f'{collisions} collisions in {len(chosen)} runs')
+    return 1 if collisions else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
