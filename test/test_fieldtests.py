@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rcas_bringup.bags import read_bag, read_decoded, write_bag
-from rcas_bringup.fieldtests import RunResult, run_all, table
+from rcas_bringup.fieldtests import PAPER_TABLE_I, RunResult, run_all, table
 from rcas_bringup.replay import replay_bag
 from rcas_bringup.scenario import FIELD_RUNS
 from rcas_common.ros import to_sec
@@ -119,7 +119,7 @@ def test_bad_input_in_a_bag_is_rejected_counted_and_the_warning_still_comes(bags
             injected += 1
     msgs.sort(key=lambda x: x[1])
     write_bag(tmp_path / 'dirty', msgs)
-    stats, recorded = replay_bag(tmp_path / 'dirty', tmp_path / 'dirty_out', NS)
+    stats, recorded = replay_bag(tmp_path / 'dirty', tmp_path / 'dirty_out', NS, overrides=PAPER_TABLE_I)
     o = read_decoded(tmp_path / 'dirty_out')
     diag = [s for d in o['/diagnostics'] for s in d.status if s.name == f'{NS}/estimator: estimate']
     last = {kv.key: kv.value for kv in diag[-1].values}

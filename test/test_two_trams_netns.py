@@ -97,8 +97,12 @@ def test_follower_warns_and_the_leader_hears_its_denm_across_namespaces(air, tmp
     assert {c.station_id for c in f_out['/tram_1/v2x/cam_received']} == {1002}
     warned = [w for w in f_out['/tram_1/collision/warning'] if w.level == 2]
     assert warned and warned[0].other_station_id == 1002
-    # the leader's position comes from its own estimate (5 m GNSS noise), not the recorded CAMs
-    assert warned[0].gap_m == pytest.approx(39.6, abs=4.0), warned[0].gap_m
+    # the leader's position comes from its own estimate (5 m GNSS noise), not the recorded CAMs;
+    # the deployed decision (tram.yaml: d_s = 1 m + 2 sigma) warns a few metres before eq. 3's 39.6 m
+    w = warned[0]
+    trigger = w.braking_distance_m + w.safety_margin_m + w.reaction_distance_m + w.lookahead_distance_m
+    assert w.gap_m <= trigger + 1.5 and 39.6 <= w.gap_m <= 50.0, (w.gap_m, trigger)
+    assert w.safety_margin_m > 1.0                      # widened by the uncertainties
     # ... and the leader received the follower's collision-risk DENM
     denms = l_out['/tram_2/v2x/denm_received']
     assert denms and denms[0].originating_station_id == 1001

@@ -38,7 +38,8 @@
   ros__parameters:
     map_file: ''
     reaction_time_s: 1.0        # t_r (Table I)
-    safety_margin_m: 0.0        # d_s (Table I)
+    safety_margin_m: 1.0        # d_s deployed (Table I: 0 m, to judge the predictor, not a driver)
+    uncertainty_sigmas: 2.0     # d_s widened by 2 sigma of the gap (estimate + CAM confidences); 0: the paper
     caution_time_s: 2.0
     max_lateral_m: 1.5
     cam_timeout_s: 3.0

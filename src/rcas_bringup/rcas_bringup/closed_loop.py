@@ -47,8 +47,9 @@ INPUT_TOPICS = {
     'truth/state': 'rcas_msgs/msg/GroundTruth',
 }
 
-# What the scenarios deploy (the paper's d_s = 0 judges the predictor, not a driver):
-# 1 m, widened by two sigma of the estimate and the CAM confidences.
+# What the scenarios deploy, as the bundled tram.yaml does (the paper's d_s = 0 judges the
+# predictor, not a driver): 1 m, widened by two sigma of the estimate and the CAM
+# confidences. Explicit here so that the scenarios do not change with the file.
 DEPLOYED = {'collision': ['safety_margin_m:=1.0', 'uncertainty_sigmas:=2.0']}
 
 
@@ -223,6 +224,14 @@ def scenarios() -> list[Scenario]:
             'passing on a parallel track', (Leg('approach', 1, 20.0, 300.0), Leg('straight', 1, 0.0, 300.0)),
             kmh / 3.6, (Leg('parallel', -1, 500.0, 0.0),), kmh / 3.6, duration_s=30.0, expect_conflict=False),
             'approach', 1))
+    out.append(Scenario('crossing_track_30kmh', net, Conflict(
+        'a tram over the diamond crossing ahead', (Leg('approach', 1, 20.0, 300.0), Leg('straight', 1, 0.0, 300.0),
+                                                  Leg('beyond#1', 1, 0.0, 160.0)),
+        30 / 3.6, (Leg('cross_south', 1, 0.0, 200.0), Leg('cross_north', 1, 0.0, 200.0)), 40 / 3.6,
+        duration_s=40.0, expect_conflict=False), 'approach', 1))
+    out.append(Scenario('stale_cams_standing_50kmh', '', Conflict(
+        'standing leader, a CAM only every 2 s (stale)', _depot(50.0, 1000.0), 50 / 3.6, _depot(600.0, 1000.0),
+        0.0, cam_period_s=2.0, duration_s=90.0)))
     out.append(Scenario('cams_stop_30kmh', '', Conflict(
         'leader whose CAMs stop', _depot(50.0, 1000.0), 30 / 3.6, _depot(300.0, 1000.0), 0.0,
         cams_stop_at_s=5.0, duration_s=25.0)))

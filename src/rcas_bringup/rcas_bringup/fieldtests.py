@@ -21,6 +21,10 @@ from rcas_bringup.bags import decode_by_topic, read_decoded
 from rcas_bringup.replay import ReplayStats, replay_bag
 from rcas_bringup.scenario import FIELD_RUNS, FieldRun, ScenarioConfig
 
+# The field tests judge the braking prediction as the paper did: d_s = 0 (Table I) and the
+# estimate taken as exact. The bundled tram.yaml deploys d_s = 1 m widened by 2 sigma.
+PAPER_TABLE_I = {'collision': ['safety_margin_m:=0.0', 'uncertainty_sigmas:=0.0']}
+
 WARNING = 2
 
 
@@ -122,7 +126,7 @@ def run_all(bags: Path, out: Path, namespace: str = '/tram_1',
     results = []
     for run in runs:
         bag = bags / run.bag_name
-        stats, recorded = replay_bag(bag, out / f'{run.name}_out', namespace)
+        stats, recorded = replay_bag(bag, out / f'{run.name}_out', namespace, overrides=PAPER_TABLE_I)
         outputs = decode_by_topic(m for _, _, m in recorded)  # what was just written, not read back
         inputs = read_decoded(bag, [f'{namespace}/truth/state'])
         results.append(analyse(run, outputs, inputs, stats, namespace))
