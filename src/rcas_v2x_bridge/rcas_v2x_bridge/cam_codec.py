@@ -68,6 +68,33 @@ def from_etsi(value: int, scale: float, unavailable: int | None) -> float:
     return math.nan if unavailable is not None and value == unavailable else value / scale
 
 
+def uper_encode(pdu: Any, value: dict[str, Any], name: str) -> bytes:
+    """UPER bytes of a facilities PDU (CAM, DENM) from its pycrate value."""
+    try:
+        pdu.set_val(value)
+        return pdu.to_uper()
+    except Exception as exc:  # pycrate raises its own error types
+        raise CodecError(f'cannot encode {name}', str(exc)) from exc
+
+
+def uper_decode(pdu: Any, data: bytes, name: str, message_id: int) -> dict[str, Any]:
+    """The pycrate value of a UPER facilities PDU, after checking its ItsPduHeader."""
+    if len(data) < 6:
+        raise CodecError(f'too short for a {name}', f'{len(data)} bytes')
+    # ItsPduHeader: protocolVersion and messageID are the first two octets.
+    if data[1] != message_id:
+        raise CodecError(f'messageID is not a {name} ({message_id})', f'messageID {data[1]}')
+    if data[0] != PROTOCOL_VERSION:
+        # Version 1 bytes decode without error but to wrong values under version 2.
+        raise CodecError('protocolVersion not supported (only 2): rejected, not misread',
+                         f'protocolVersion {data[0]}')
+    try:
+        pdu.from_uper(data)
+        return pdu.get_val()
+    except Exception as exc:
+        raise CodecError(f'malformed {name}', str(exc)) from exc
+
+
 def encode_cam(f: CamFields) -> bytes:
     """UPER bytes of a CAM with the basic and high-frequency containers (and low-frequency
     container when vehicle_role is set)."""
@@ -115,29 +142,12 @@ def encode_cam(f: CamFields) -> bytes:
     value = {'header': {'protocolVersion': PROTOCOL_VERSION, 'messageID': MESSAGE_ID_CAM,
                         'stationID': int(f.station_id)},
              'cam': {'generationDeltaTime': int(f.generation_delta_time) % 65536, 'camParameters': params}}
-    try:
-        _CAM.set_val(value)
-        return _CAM.to_uper()
-    except Exception as exc:  # pycrate raises its own error types
-        raise CodecError('cannot encode CAM', str(exc)) from exc
+    return uper_encode(_CAM, value, 'CAM')
 
 
 def decode_cam(data: bytes) -> CamFields:
     """SI fields of a UPER CAM (ItsPduHeader first)."""
-    if len(data) < 6:
-        raise CodecError('too short for a CAM', f'{len(data)} bytes')
-    # ItsPduHeader: protocolVersion and messageID are the first two octets.
-    if data[1] != MESSAGE_ID_CAM:
-        raise CodecError('messageID is not a CAM (2)', f'messageID {data[1]}')
-    if data[0] != PROTOCOL_VERSION:
-        # Version 1 bytes decode without error but to wrong values under version 2.
-        raise CodecError('protocolVersion not supported (only 2): rejected, not misread',
-                         f'protocolVersion {data[0]}')
-    try:
-        _CAM.from_uper(data)
-        v = _CAM.get_val()
-    except Exception as exc:
-        raise CodecError('malformed CAM', str(exc)) from exc
+    v = uper_decode(_CAM, data, 'CAM', MESSAGE_ID_CAM)
     params = v['cam']['camParameters']
     ref = params['basicContainer']['referencePosition']
     kind, hf = params['highFrequencyContainer']

@@ -14,7 +14,7 @@ from typing import Any
 
 from pycrate_asn1dir import ITS_DENM_3
 
-from rcas_v2x_bridge.cam_codec import PROTOCOL_VERSION, CodecError, from_etsi, to_etsi
+from rcas_v2x_bridge.cam_codec import PROTOCOL_VERSION, CodecError, from_etsi, to_etsi, uper_decode, uper_encode
 
 MESSAGE_ID_DENM = 1
 TERMINATIONS = ('isCancellation', 'isNegation')
@@ -76,27 +76,12 @@ def encode_denm(f: DenmFields) -> bytes:
     value = {'header': {'protocolVersion': PROTOCOL_VERSION, 'messageID': MESSAGE_ID_DENM,
                         'stationID': int(f.station_id)},
              'denm': denm}
-    try:
-        _DENM.set_val(value)
-        return _DENM.to_uper()
-    except Exception as exc:  # pycrate raises its own error types
-        raise CodecError('cannot encode DENM', str(exc)) from exc
+    return uper_encode(_DENM, value, 'DENM')
 
 
 def decode_denm(data: bytes) -> DenmFields:
     """SI fields of a UPER DENM (ItsPduHeader first)."""
-    if len(data) < 6:
-        raise CodecError('too short for a DENM', f'{len(data)} bytes')
-    if data[1] != MESSAGE_ID_DENM:
-        raise CodecError('messageID is not a DENM (1)', f'messageID {data[1]}')
-    if data[0] != PROTOCOL_VERSION:
-        raise CodecError('protocolVersion not supported (only 2): rejected, not misread',
-                         f'protocolVersion {data[0]}')
-    try:
-        _DENM.from_uper(data)
-        v = _DENM.get_val()
-    except Exception as exc:
-        raise CodecError('malformed DENM', str(exc)) from exc
+    v = uper_decode(_DENM, data, 'DENM', MESSAGE_ID_DENM)
     m = v['denm']['management']
     situation = v['denm'].get('situation')
     interval = m.get('transmissionInterval')
