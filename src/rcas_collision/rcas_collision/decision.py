@@ -71,12 +71,13 @@ class DecisionConfig:
     other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
     min_branch_probability: float = 0.9
     uncertainty_sigmas: float = 0.0
+    emergency_braking_mps2: float = 2.5   # a tram's emergency brake (with track brakes), DENM-announced
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
-                       'other_braking_mps2'), DecisionError)
+                       'other_braking_mps2', 'emergency_braking_mps2'), DecisionError)
 
 
 @dataclass(frozen=True)
@@ -240,6 +241,17 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                     break
                 d_other += leg.length_m
     return best
+
+
+# DENMs that say the sending tram is braking (CDD causeCode / subCauseCode):
+# dangerousSituation / emergencyElectronicBrakeEngaged. A collision-risk DENM (97) is
+# not one: its sender has only warned its driver.
+BRAKING_DENM_CAUSES = frozenset({(99, 1)})
+
+
+def announced_braking(other: Other, braking_mps2: float) -> Other:
+    """The other as its DENM announces it: braking at (at least) ``braking_mps2``."""
+    return replace(other, accel_mps2=min(other.accel_mps2, -abs(braking_mps2)))
 
 
 def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarray,

@@ -19,6 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from rcas_collision.decision import (
+    BRAKING_DENM_CAUSES,
     LEVEL_NONE,
     LEVEL_WARNING,
     Decision,
@@ -26,6 +27,7 @@ from rcas_collision.decision import (
     Other,
     Own,
     WarningLatch,
+    announced_braking,
     decide,
 )
 from rcas_common import ros
@@ -93,6 +95,9 @@ class CollisionNode(Node):
         self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction,
                                  ros.STATE_QOS)
         self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.STATE_QOS)
+        # stations whose DENM says they brake -> until when (reference time + validity)
+        self.braking_until: dict[int, float] = {}
+        self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(self.input_timeout_s / 2.0, self.on_watchdog)
 
@@ -113,6 +118,20 @@ class CollisionNode(Node):
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,
             pos_std, speed_std)
+
+    def on_denm(self, d: Denm) -> None:
+        if (d.cause_code, d.sub_cause_code) not in BRAKING_DENM_CAUSES:
+            return
+        if d.termination != Denm.TERMINATION_NONE:
+            self.braking_until.pop(d.originating_station_id, None)
+        else:
+            self.braking_until[d.originating_station_id] = ros.to_sec(d.reference_time) + d.validity_duration_s
+            self.counts['braking announced by DENM'] += 1
+
+    def others_now(self, t: float) -> list[Other]:
+        """The others from their last CAMs, braking where their DENM says so."""
+        return [announced_braking(o, self.config.emergency_braking_mps2)
+                if self.braking_until.get(o.station_id, -math.inf) >= t else o for o in self.others.values()]
 
     def on_prediction(self, pred: BrakingPrediction) -> None:
         key = (pred.header.stamp.sec, pred.header.stamp.nanosec)
@@ -138,7 +157,7 @@ class CollisionNode(Node):
         s_br = np.array([p.s_m for p in pred.trajectory])
         if self.use_upper_bound and pred.valid and len(s_br) and s_br[-1] > 0:
             s_br = s_br * (d_br / s_br[-1])  # the bound's distance, the predicted shape
-        d = decide(own, d_br, pred.valid, list(self.others.values()), self.map, self.config, t_br, s_br)
+        d = decide(own, d_br, pred.valid, self.others_now(own.t), self.map, self.config, t_br, s_br)
         d = self.latch.apply(own.t, d)
         self.last_input_t = self.get_clock().now().nanoseconds * 1e-9
         self.last = d

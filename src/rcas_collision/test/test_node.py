@@ -11,7 +11,7 @@ from rcas_collision.node import CollisionNode
 from rcas_common import ros
 from rcas_common.testing import ros_context, spin_until
 from rcas_common.track_map import TrackMap, default_map_path
-from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, DenmRequest, TramState
+from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
 def test_warning_denm_and_degraded():
@@ -80,5 +80,60 @@ def test_warning_denm_and_degraded():
                        for d in diags for s in d.status if s.name.startswith('/t_col/collision'))
 
         assert spin_until(ex, degraded, timeout_s=3.0)
+        node.destroy_node()
+        probe.destroy_node()
+
+
+def test_a_leader_whose_denm_says_it_brakes_is_judged_braking():
+    depot = TrackMap.from_geojson_file(default_map_path())
+    lead = depot.point_at('depot_1', 530.1)   # its rear 15 m ahead of my front at 500 m
+    with ros_context() as ctx:
+        node = CollisionNode(context=ctx, namespace='/t_brk')
+        probe = Node('probe', context=ctx)
+        warnings = []
+        probe.create_subscription(CollisionWarning, '/t_brk/collision/warning', warnings.append, ros.STATE_QOS)
+        st_pub = probe.create_publisher(TramState, '/t_brk/state', ros.STATE_QOS)
+        pr_pub = probe.create_publisher(BrakingPrediction, '/t_brk/braking/prediction', ros.STATE_QOS)
+        cam_pub = probe.create_publisher(Cam, '/t_brk/v2x/cam_received', ros.STATE_QOS)
+        denm_pub = probe.create_publisher(Denm, '/t_brk/v2x/denm_received', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: st_pub.get_subscription_count() and pr_pub.get_subscription_count()
+                          and cam_pub.get_subscription_count() and denm_pub.get_subscription_count())
+        t0 = 1000.0
+
+        def tick(t):
+            cam = Cam()   # the leader 15 m ahead, as fast as I am: no conflict at constant speed
+            cam.header.stamp = ros.to_stamp(t)
+            cam.station_id, cam.latitude_deg, cam.longitude_deg = 2, lead.latitude_deg, lead.longitude_deg
+            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m = lead.heading_deg, 10.0, 15.1
+            cam_pub.publish(cam)
+            assert spin_until(ex, lambda: node.others.get(2) is not None and node.others[2].t == t)
+            st = TramState()
+            st.header.stamp = ros.to_stamp(t)
+            st.track_id, st.s_m, st.speed_mps, st.direction, st.valid = 'depot_1', 500.0, 10.0, 1, True
+            pr = BrakingPrediction()
+            pr.header, pr.stopping_distance_m, pr.valid = st.header, 30.0, True
+            st_pub.publish(st)
+            assert spin_until(ex, lambda: (st.header.stamp.sec, st.header.stamp.nanosec) in node.states)
+            n = len(warnings)
+            pr_pub.publish(pr)
+            assert spin_until(ex, lambda: len(warnings) > n)
+            return warnings[-1]
+
+        w = tick(t0)
+        assert w.level != CollisionWarning.LEVEL_WARNING and w.margin_m == pytest.approx(15.0, abs=0.3)
+        d = Denm()   # emergency electronic brake engaged: it stops in 10^2 / (2 * 2.5) = 20 m
+        d.originating_station_id, d.station_id, d.cause_code, d.sub_cause_code = 2, 2, 99, 1
+        d.termination, d.reference_time, d.validity_duration_s = Denm.TERMINATION_NONE, ros.to_stamp(t0), 5.0
+        denm_pub.publish(d)
+        assert spin_until(ex, lambda: 2 in node.braking_until)
+        w = tick(t0 + 0.1)    # I need 10 + 30 m, it stands 15 + 20 m ahead: warn, 5 m short
+        assert w.level == CollisionWarning.LEVEL_WARNING and w.other_station_id == 2
+        assert w.margin_m == pytest.approx(15.0 + 20.0 - 40.0, abs=0.3)
+        d.termination = Denm.TERMINATION_IS_CANCELLATION
+        denm_pub.publish(d)
+        assert spin_until(ex, lambda: 2 not in node.braking_until)
         node.destroy_node()
         probe.destroy_node()
