@@ -12,10 +12,12 @@ import pytest
 from rcas_braking.model import TramType
 from rcas_braking.node import default_tram_type_file
 from rcas_bringup.bags import read_decoded
-from rcas_bringup.closed_loop import DEPLOYED, run_in_the_loop, scenarios
+from rcas_bringup.closed_loop import DEPLOYED, OSTRAVA_MERGES, ostrava_scenarios, run_in_the_loop, scenarios
+from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import default_map_path, load_map
 
 SCENARIOS = {s.name: s for s in scenarios()}
+OSTRAVA = ostrava_map_path()
 
 
 @pytest.fixture(scope='module')
@@ -36,6 +38,16 @@ def test_scenario_with_the_graph_in_the_loop(name, tram):
         assert o.warnings == 0 and o.last_judged and o.min_gap_m > 0.0
     else:
         assert o.warnings > 0 and o.min_gap_m > 0.0                  # stopped short: 0 collisions
+
+
+@pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
+@pytest.mark.parametrize('k', range(2 * len(OSTRAVA_MERGES)))
+def test_flank_at_a_real_ostrava_merge(k, tram):
+    track_map = load_map(OSTRAVA)
+    s = ostrava_scenarios(track_map, str(OSTRAVA))[k]
+    o = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(DEPLOYED), seed=7).outcome
+    print(f'{s.name}: graph warned at {o.first_warning_s:.1f} s, least true gap {o.min_gap_m:.2f} m')
+    assert o.warnings > 0 and o.min_gap_m > 0.0
 
 
 def test_a_run_is_recorded_with_its_ground_truth(tram, tmp_path):

@@ -34,6 +34,7 @@ from rcas_bringup.conflicts import LEVEL_WARNING, Conflict, Outcome, SensorModel
 from rcas_bringup.replay import RECORD_QOS, GraphReplay, Player, ReplayStats, output_topics
 from rcas_bringup.tram import create_nodes
 from rcas_common import ros
+from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
 from rcas_msgs.msg import CollisionWarning, RadioFrame
 from rcas_v2x_bridge.cam_codec import CodecError
@@ -238,6 +239,33 @@ def scenarios() -> list[Scenario]:
     return out
 
 
+# Two merging switches of the Ostrava network (OpenStreetMap, ODbL: read from
+# ../shared/data, never copied): (merged track, direction, my incoming track, its incoming track).
+OSTRAVA_MERGES = (('way/59432697', 1, 'way/26344918', 'way/43698652'),
+                  ('way/322295210', 1, 'way/322295209', 'way/322125555'))
+
+
+def ostrava_scenarios(track_map: TrackMap, map_file: str) -> list[Scenario]:
+    """Flank conflicts at real merging switches: both trams 200 m out, at 30 and 40 km/h."""
+    def into(tid: str, d: int, length: float) -> Leg:       # the last `length` m before the end
+        full = track_map.tracks[tid].length_m
+        return Leg(tid, d, full - length, full) if d > 0 else Leg(tid, d, length, 0.0)
+
+    def out_of(tid: str, d: int, length: float) -> Leg:     # the first `length` m
+        full = track_map.tracks[tid].length_m
+        return Leg(tid, d, 0.0, length) if d > 0 else Leg(tid, d, full, full - length)
+
+    out = []
+    for merged, d, mine, theirs in OSTRAVA_MERGES:
+        after = out_of(merged, d, min(track_map.tracks[merged].length_m, 150.0))
+        for kmh in (30, 40):
+            out.append(Scenario(f'flank_ostrava_{merged.split("/")[1]}_{kmh}kmh', map_file, Conflict(
+                'flank at an Ostrava merge', (into(mine, d, 200.0), after), kmh / 3.6,
+                (into(theirs, d, 200.0), after), kmh / 3.6, duration_s=90.0, merge_at_m=(200.0, 200.0)),
+                mine, d))
+    return out
+
+
 def main(args: list[str] | None = None) -> int:
     from rcas_braking.node import default_tram_type_file
 
@@ -247,7 +275,10 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--bags', type=Path, default=None, help='write each run as a bag into this directory')
     parser.add_argument('--seed', type=int, default=7)
     ns = parser.parse_args(args)
-    chosen = [s for s in scenarios() if not ns.scenario or s.name in ns.scenario]
+    every = scenarios()
+    if ostrava_map_path().exists():
+        every += ostrava_scenarios(load_map(ostrava_map_path()), str(ostrava_map_path()))
+    chosen = [s for s in every if not ns.scenario or s.name in ns.scenario]
     if ns.list:
         print('\n'.join(s.name for s in chosen))
         return 0
