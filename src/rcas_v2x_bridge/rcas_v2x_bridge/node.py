@@ -118,11 +118,12 @@ class V2xBridgeNode(Node):
             self.dds_pcap = PcapWriter(p['pcap_path']) if p['pcap_path'] else None
         else:
             # The medium's reader thread queues packets; the executor drains them every
-            # 10 ms of wall time, so decoding and publishing stay on the executor's thread
+            # 20 ms of wall time, so decoding and publishing stay on the executor's thread
             # and one executor wake-up serves a burst (a wake-up per packet cost more than
-            # the decoding at 1000 CAMs/s: bench/bridge_throughput.py).
+            # the decoding at 1000 CAMs/s: bench/bridge_throughput.py). 20 ms of latency at
+            # most, against 100 ms between CAMs and between decisions.
             self.inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-            self.create_timer(0.01, self.drain_inbox, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(0.02, self.drain_inbox, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.medium = open_medium(p['radio'], gn_mid(self.station_id), p['radio_interface'],
                                       p['multicast_group'], p['radio_port'], p['pcap_path'] or None)
             self.medium.start(self.on_medium_packet)
