@@ -104,7 +104,7 @@ def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
         bag: Write inputs, outputs and ground truth here.
     """
     context = rclpy.Context()
-    rclpy.init(args=[], context=context)
+    rclpy.init(args=[], context=context, domain_id=ros.private_domain_id())   # apart from any live graph
     nodes: list[Any] = []
     try:
         nodes = create_nodes(context, namespace, params_file, use_sim_time=True,

@@ -239,12 +239,14 @@ def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: st
     """Run one tram's graph in-process on a bag; optionally write the outputs to a bag.
 
     The bridge's radio is the DDS medium (the bag's /its_g5/frames) unless an override
-    sets ``v2x_bridge: radio:=udp|ethernet``.
+    sets ``v2x_bridge: radio:=udp|ethernet``. The graph runs in a DDS domain of this
+    process (``domain_id``, default :func:`rcas_common.ros.private_domain_id`), so a
+    replay on an OBU never reaches the live graph beside it.
     """
     overrides = {**(overrides or {})}
     overrides['v2x_bridge'] = ['radio:=dds', *overrides.get('v2x_bridge', [])]
     context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=domain_id)
+    rclpy.init(args=[], context=context, domain_id=ros.private_domain_id() if domain_id is None else domain_id)
     nodes: list[Any] = []
     try:
         nodes = create_nodes(context, namespace, params_file, use_sim_time=True, overrides=overrides)

@@ -39,6 +39,15 @@ RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 RADIO_FRAME_TOPIC = '/its_g5/frames'
 
 
+def private_domain_id() -> int:
+    """A DDS domain of this process alone (100..199), for graphs that run in one process
+    (replays, closed loops, tests): a replay must never feed its recorded sensors into a
+    live tram graph on the same machine, which runs in ROS_DOMAIN_ID (default 0)."""
+    import os
+
+    return 100 + os.getpid() % 100
+
+
 def to_sec(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 

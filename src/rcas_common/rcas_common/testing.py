@@ -11,7 +11,9 @@ from typing import Any
 
 def domain_for_this_process() -> int:
     """A DDS domain for this test process, apart from other runs on the machine."""
-    return 100 + os.getpid() % 100
+    from rcas_common.ros import private_domain_id
+
+    return private_domain_id()
 
 
 @contextmanager
