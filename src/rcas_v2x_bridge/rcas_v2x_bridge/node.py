@@ -47,13 +47,13 @@ from rcas_v2x_bridge.its import (
     low_frequency_due,
 )
 from rcas_v2x_bridge.radio import DEFAULT_GROUP, DEFAULT_PORT, Medium, open_medium
-from rcas_v2x_bridge.station import OwnPacket, cam_packet, denm_packet, receive, source_vector
+from rcas_v2x_bridge.station import EARTH_RADIUS_M, OwnPacket, cam_packet, denm_packet, inside_area, receive, source_vector
 
-EARTH_RADIUS_M = 6_371_000.0
 MEDIA = ('udp', 'ethernet', 'dds')
 
 
 def kinematics(state: TramState) -> Kinematics:
+    """The CAM rules' view of the estimate: a local metric position, heading, speed."""
     lat = math.radians(state.latitude_deg)
     return Kinematics(EARTH_RADIUS_M * math.radians(state.longitude_deg) * math.cos(lat),
                       EARTH_RADIUS_M * lat, state.heading_deg, state.speed_mps)
@@ -231,8 +231,12 @@ class V2xBridgeNode(Node):
         self.tap(data, got.packet.source.mid)
         if got.cam is not None:
             self.on_cam(convert.cam_message(got.cam, now), now)
-        else:
-            self.on_denm(convert.denm_message(got.denm, now))
+            return
+        me = self.latest
+        if me is not None and me.valid and not inside_area(got.packet, me.latitude_deg, me.longitude_deg):
+            self.counts['DENMs outside their destination area (not delivered)'] += 1
+            return
+        self.on_denm(convert.denm_message(got.denm, now))
 
     def on_cam(self, cam: Cam, now: float) -> None:
         if cam.station_id == self.station_id:

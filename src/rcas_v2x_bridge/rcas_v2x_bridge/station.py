@@ -7,6 +7,7 @@ rejected). Our own packets heard back are recognised by the GN source address.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from rcas_v2x_bridge.cam_codec import MESSAGE_ID_CAM, CamFields, CodecError, decode_cam, encode_cam
@@ -26,6 +27,8 @@ from rcas_v2x_bridge.geonet import (
     gn_mid,
 )
 from rcas_v2x_bridge.its import timestamp_its_ms
+
+EARTH_RADIUS_M = 6_371_000.0
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,28 @@ def denm_packet(denm: DenmFields, source: PositionVector, sequence_number: int,
     return encode_packet(GnPacket(HT_GEOBROADCAST[0], source, BTP_PORT_DENM, encode_denm(denm),
                                   traffic_class=TC_DENM, lifetime_s=1.0, hop_limit=10,
                                   sequence_number=sequence_number, area=area))
+
+
+def inside_area(packet: GnPacket, latitude_deg: float, longitude_deg: float) -> bool:
+    """Whether a position is inside a geo-broadcast packet's destination area (EN 302 931:
+    circle, rectangle, ellipse; the GN router delivers a GBC packet only inside it). True
+    for packets without an area."""
+    a = packet.area
+    if a is None or packet.header_type not in HT_GEOBROADCAST:
+        return True
+    # local east/north metres from the centre (an equirectangular view: areas are km wide)
+    north = math.radians(latitude_deg - a.latitude_deg) * EARTH_RADIUS_M
+    east = math.radians(longitude_deg - a.longitude_deg) * EARTH_RADIUS_M * math.cos(math.radians(a.latitude_deg))
+    # the area's axis a points at `angle` clockwise from north
+    th = math.radians(a.angle_deg)
+    x = east * math.sin(th) + north * math.cos(th)
+    y = east * math.cos(th) - north * math.sin(th)
+    da, db = float(a.distance_a_m), float(a.distance_b_m or a.distance_a_m)
+    if packet.header_type == HT_GEOBROADCAST[0]:
+        return math.hypot(east, north) <= da
+    if packet.header_type == HT_GEOBROADCAST[1]:
+        return abs(x) <= da and abs(y) <= db
+    return (x / da) ** 2 + (y / db) ** 2 <= 1.0
 
 
 def receive(data: bytes, own_station_id: int | None = None) -> Received:

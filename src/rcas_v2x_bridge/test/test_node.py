@@ -113,3 +113,38 @@ def test_malformed_frames_on_the_air_are_rejected_counted_and_not_published():
         assert got == []
         for n in (b, probe):
             n.destroy_node()
+
+
+def test_denm_is_not_delivered_outside_its_destination_area():
+    with ros_context() as ctx:
+        a = V2xBridgeNode(context=ctx, namespace='/tram_a', parameter_overrides=[
+            Parameter('station_id', value=1), Parameter('radio', value='dds'),
+            Parameter('denm_relevance_radius_m', value=500)])
+        near = V2xBridgeNode(context=ctx, namespace='/tram_n', parameter_overrides=[
+            Parameter('station_id', value=2), Parameter('radio', value='dds')])
+        far = V2xBridgeNode(context=ctx, namespace='/tram_f', parameter_overrides=[
+            Parameter('station_id', value=3), Parameter('radio', value='dds')])
+        probe = Node('probe', context=ctx)
+        got = {'n': [], 'f': []}
+        probe.create_subscription(Denm, '/tram_n/v2x/denm_received', got['n'].append, ros.STATE_QOS)
+        probe.create_subscription(Denm, '/tram_f/v2x/denm_received', got['f'].append, ros.STATE_QOS)
+        pubs = {k: probe.create_publisher(TramState, f'/tram_{k}/state', ros.STATE_QOS) for k in 'anf'}
+        req = probe.create_publisher(DenmRequest, '/tram_a/denm/request', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (a, near, far, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs.values())
+                          and req.get_subscription_count())
+        pubs['a'].publish(state(probe, 49.8181, 18.2450, 8.0))
+        pubs['n'].publish(state(probe, 49.8190, 18.2480, 0.0))     # ~240 m away
+        pubs['f'].publish(state(probe, 49.8370, 18.2450, 0.0))     # 2.1 km north
+        assert spin_until(ex, lambda: all(n.latest is not None for n in (a, near, far)))
+        r = DenmRequest()
+        r.active, r.cause_code, r.sub_cause_code = True, Denm.CAUSE_CODE_COLLISION_RISK, 1
+        r.event_latitude_deg, r.event_longitude_deg, r.validity_duration_s = 49.8181, 18.2450, 2.0
+        req.publish(r)
+        assert spin_until(ex, lambda: got['n'] and far.counts['DENMs outside their destination area (not delivered)'])
+        ex.spin_once(timeout_sec=0.1)
+        assert got['f'] == [] and got['n'][0].originating_station_id == 1
+        for n in (a, near, far, probe):
+            n.destroy_node()

@@ -183,3 +183,20 @@ def test_topologically_scoped_broadcast_is_received():
     r = receive(tsb)
     assert r.packet.header_type == HT_TSB and r.packet.sequence_number == 77
     assert r.cam.station_id == 1001 and r.packet.source.mid == gn_mid(1001)
+
+
+def test_geo_broadcast_is_delivered_inside_its_destination_area_only():
+    from rcas_v2x_bridge.geonet import GeoArea
+    from rcas_v2x_bridge.station import inside_area
+    denm = DenmFields(1001, 1001, 7, timestamp_its_ms(T), timestamp_its_ms(T), 49.82, 18.25, 11,
+                      cause_code=97, sub_cause_code=1)
+    src = source_vector(1001, 11, T, 49.82, 18.25, 10.0, 72.0)
+    p = decode_packet(denm_packet(denm, src, 1, 500))
+    north_450m, north_550m = 49.82 + 450 / 111_195, 49.82 + 550 / 111_195
+    assert inside_area(p, north_450m, 18.25) and not inside_area(p, north_550m, 18.25)
+    east_450m = 18.25 + 450 / (111_195 * math.cos(math.radians(49.82)))
+    assert inside_area(p, 49.82, east_450m)
+    # a rectangle 600 m (a, along 90 deg: east) x 100 m (b): 450 m east inside, 450 m north not
+    rect = dataclasses.replace(p, header_type=0x41, area=GeoArea(49.82, 18.25, 600, 100, 90))
+    assert inside_area(rect, 49.82, east_450m) and not inside_area(rect, north_450m, 18.25)
+    assert inside_area(decode_packet(cam_packet(tram_cam(), T)), 0.0, 0.0)   # SHB: no area
