@@ -24,15 +24,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from rcas_braking.model import TramType
 from rcas_bringup.bags import write_bag
 from rcas_bringup.conflicts import LEVEL_WARNING, Conflict, Outcome, SensorModel, World, tick_messages
-from rcas_bringup.replay import RECORD_QOS, GraphReplay, Player, ReplayStats, output_topics
-from rcas_bringup.tram import create_nodes
+from rcas_bringup.replay import DDS_RADIO, RECORD_QOS, GraphReplay, Player, ReplayStats, output_topics
+from rcas_bringup.tram import graph_in_process, merge_overrides
 from rcas_common import ros
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
@@ -83,14 +81,6 @@ class _Watcher(Node):
             self.denm_t.append(ros.to_sec(frame.header.stamp))
 
 
-def _merge(*overrides: dict[str, Sequence[str]] | None) -> dict[str, list[str]]:
-    out: dict[str, list[str]] = {}
-    for o in overrides:
-        for node, items in (o or {}).items():
-            out.setdefault(node, []).extend(items)
-    return out
-
-
 def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
                     overrides: dict[str, Sequence[str]] | None = None, params_file: Path | None = None,
                     namespace: str = '/tram_1', seed: int = 0, start_unix_s: float = T0,
@@ -103,15 +93,8 @@ def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
             d_s and k, the map of a network scenario).
         bag: Write inputs, outputs and ground truth here.
     """
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=ros.private_domain_id())   # apart from any live graph
-    nodes: list[Any] = []
-    try:
-        nodes = create_nodes(context, namespace, params_file, use_sim_time=True,
-                             overrides=_merge({'v2x_bridge': ['radio:=dds']}, overrides))
-        executor = SingleThreadedExecutor(context=context)
-        for n in nodes:
-            executor.add_node(n)
+    with graph_in_process(namespace, params_file, True, merge_overrides(DDS_RADIO, overrides),
+                          ros.private_domain_id()) as (context, executor, nodes):   # apart from any live graph
         topics = {f'{namespace}/{t}': m for t, m in INPUT_TOPICS.items()}
         topics[ros.RADIO_FRAME_TOPIC] = 'rcas_msgs/msg/RadioFrame'
         player = Player(context, topics, output_topics(namespace) if bag else {})
@@ -167,10 +150,6 @@ def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
         player.destroy_node()
         watcher.destroy_node()
         return result
-    finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 @dataclass(frozen=True)
@@ -189,7 +168,7 @@ class Scenario:
         if self.map_file:
             for node in ('estimator', 'braking', 'collision'):
                 extra.setdefault(node, []).append(f'map_file:={self.map_file}')
-        return _merge(base, extra)
+        return merge_overrides(base, extra)
 
 
 def _depot(s_from: float, s_to: float) -> tuple[Leg, ...]:

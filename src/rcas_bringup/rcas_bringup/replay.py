@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 
 from rcas_common import ros
 from rcas_bringup.bags import BagMessage, message_class, read_bag, write_bag
-from rcas_bringup.tram import create_nodes, parse_overrides
+from rcas_bringup.tram import graph_in_process, merge_overrides, parse_overrides
 
 # Outputs of one tram's graph, relative to its namespace (absolute names kept).
 OUTPUT_TOPICS = (
@@ -44,6 +44,9 @@ OUTPUT_TOPICS = (
     (ros.RADIO_FRAME_TOPIC, 'rcas_msgs/msg/RadioFrame'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 )
+
+# In a replay the bridge's radio is the bag's /its_g5/frames (an override can still pick a live medium).
+DDS_RADIO = {'v2x_bridge': ['radio:=dds']}
 
 # Publishers offer reliable delivery so they match any subscriber's QoS.
 PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -243,25 +246,13 @@ def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: st
     process (``domain_id``, default :func:`rcas_common.ros.private_domain_id`), so a
     replay on an OBU never reaches the live graph beside it.
     """
-    overrides = {**(overrides or {})}
-    overrides['v2x_bridge'] = ['radio:=dds', *overrides.get('v2x_bridge', [])]
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=ros.private_domain_id() if domain_id is None else domain_id)
-    nodes: list[Any] = []
-    try:
-        nodes = create_nodes(context, namespace, params_file, use_sim_time=True, overrides=overrides)
-        executor = SingleThreadedExecutor(context=context)
-        for n in nodes:
-            executor.add_node(n)
+    with graph_in_process(namespace, params_file, True, merge_overrides(DDS_RADIO, overrides),
+                          ros.private_domain_id() if domain_id is None else domain_id) as (context, executor, nodes):
         stats, recorded = GraphReplay(context, executor, nodes).play(
             bag, output_topics(namespace), rate=rate, exclude=exclude, start_at_wall_s=start_at_wall_s)
-        if out_bag is not None:
-            write_bag(out_bag, recorded)
-        return stats, recorded
-    finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown(context=context)
+    if out_bag is not None:
+        write_bag(out_bag, recorded)
+    return stats, recorded
 
 
 def play_external(bag: str | Path, rate: float) -> ReplayStats:

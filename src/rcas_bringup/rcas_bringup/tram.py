@@ -12,7 +12,6 @@ layout); Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
 from __future__ import annotations
 
 import argparse
-import atexit
 import os
 import shutil
 import signal
@@ -20,7 +19,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +45,8 @@ def override_file(node_name: str, overrides: Sequence[str]) -> Path:
 
     rcl lets a file's ``/**/<node>`` entry win over a ``-p`` given after it, so an
     override that must win is passed as a second ``--params-file`` (a later file does
-    win). Values are YAML, as with ``-p``. The file lives until this process exits.
+    win). Values are YAML, as with ``-p``. The caller removes the file once the node has
+    read it (rcl reads parameter files when the node is created).
     """
     lines = [f'/**/{node_name}:', '  ros__parameters:']
     for item in overrides:
@@ -57,20 +58,28 @@ def override_file(node_name: str, overrides: Sequence[str]) -> Path:
     fd, name = tempfile.mkstemp(prefix=f'rcas_{node_name}_', suffix='.yaml')
     with os.fdopen(fd, 'w') as f:
         f.write('\n'.join(lines) + '\n')
-    atexit.register(lambda: Path(name).unlink(missing_ok=True))
     return Path(name)
 
 
+def merge_overrides(*overrides: Mapping[str, Sequence[str]] | None) -> dict[str, list[str]]:
+    """Per-node overrides of several sources, in order (for one parameter the last wins)."""
+    out: dict[str, list[str]] = {}
+    for o in overrides:
+        for node, items in (o or {}).items():
+            out.setdefault(node, []).extend(items)
+    return out
+
+
 def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,
-             overrides: Sequence[str] = (), node_name: str = '') -> list[str]:
+             overrides_file: Path | None = None) -> list[str]:
     """The --ros-args of one node: namespace, parameter file, use_sim_time, overrides."""
     args = ['--ros-args', '-r', f'__ns:={namespace}']
     if params_file is not None:
         args += ['--params-file', str(params_file)]
     if use_sim_time:
         args += ['-p', 'use_sim_time:=true']
-    if overrides:
-        args += ['--params-file', str(override_file(node_name or '*', overrides))]
+    if overrides_file is not None:
+        args += ['--params-file', str(overrides_file)]
     return args
 
 
@@ -92,9 +101,42 @@ def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | N
     for _pkg, _exe, name, target in NODES:
         module, cls = target.split(':')
         node_class = getattr(importlib.import_module(module), cls)
-        args = ros_args(namespace, params_file, use_sim_time, (overrides or {}).get(name, ()), name)
-        nodes.append(node_class(context=context, cli_args=args))
+        items = (overrides or {}).get(name, ())
+        extra = override_file(name, items) if items else None
+        try:
+            nodes.append(node_class(context=context, cli_args=ros_args(namespace, params_file, use_sim_time, extra)))
+        finally:
+            if extra is not None:
+                extra.unlink(missing_ok=True)
     return nodes
+
+
+@contextmanager
+def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None, use_sim_time: bool = False,
+                     overrides: Mapping[str, Sequence[str]] | None = None,
+                     domain_id: int | None = None) -> Iterator[tuple[Any, Any, list[Any]]]:
+    """One tram's nodes in a context of their own on one SingleThreadedExecutor:
+    (context, executor, nodes); destroyed and shut down on leaving.
+
+    Args:
+        domain_id: DDS domain (None: ROS_DOMAIN_ID, the live graph's).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, domain_id=domain_id)
+    nodes: list[Any] = []
+    try:
+        nodes = create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}))
+        executor = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            executor.add_node(n)
+        yield context, executor, nodes
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def executable(pkg: str, exe: str) -> list[str]:
@@ -136,10 +178,14 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
     # service manager stops with SIGTERM; both must still bring the children down.
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     children: list[subprocess.Popen] = []
+    files: list[Path] = []   # override files, read by the children as they start
     try:
         for pkg, exe, name, _ in NODES:
+            items = overrides.get(name, ())
+            if items:
+                files.append(override_file(name, items))
             cmd = executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time,
-                                                  overrides.get(name, ()), name)
+                                                  files[-1] if items else None)
             children.append(subprocess.Popen(cmd))
         while not stop and all(c.poll() is None for c in children):
             time.sleep(0.1)
@@ -150,30 +196,21 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
         return 1
     finally:
         stop_children(children)
+        for f in files:
+            f.unlink(missing_ok=True)
         for s, handler in previous.items():
             signal.signal(s, handler)
 
 
 def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
                    overrides: dict[str, list[str]]) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context)
-    nodes: list[Any] = []
     try:
-        nodes = create_nodes(context, namespace, params_file, use_sim_time, overrides)
-        executor = SingleThreadedExecutor(context=context)
-        for n in nodes:
-            executor.add_node(n)
-        executor.spin()
+        with graph_in_process(namespace, params_file, use_sim_time, overrides) as (_, executor, _nodes):
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown(context=context)
     return 0
 
 
