@@ -20,8 +20,10 @@ from rcas_v2x_bridge.its import (
 )
 
 VEHICLE_ROLES = {Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT: 'publicTransport', 0: 'default'}
+ROLE_CODES = {name: code for code, name in VEHICLE_ROLES.items()}
 TERMINATION = {Denm.TERMINATION_IS_CANCELLATION: 'isCancellation',
                Denm.TERMINATION_IS_NEGATION: 'isNegation'}
+TERMINATION_CODES = {name: code for code, name in TERMINATION.items()}
 
 
 def cam_fields(cam: Cam) -> CamFields:
@@ -47,7 +49,7 @@ def cam_message(f: CamFields, received_unix_s: float) -> Cam:
     cam.heading_deg, cam.speed_mps, cam.speed_confidence_mps = f.heading_deg, f.speed_mps, f.speed_confidence_mps
     cam.longitudinal_acceleration_mps2 = f.longitudinal_acceleration_mps2
     cam.vehicle_length_m, cam.vehicle_width_m = f.vehicle_length_m, f.vehicle_width_m
-    cam.vehicle_role = Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT if f.vehicle_role == 'publicTransport' else 0
+    cam.vehicle_role = ROLE_CODES.get(f.vehicle_role, 0)
     return cam
 
 
@@ -71,7 +73,7 @@ def denm_message(f: DenmFields, received_unix_s: float) -> Denm:
     d.sequence_number = f.sequence_number
     d.detection_time = ros.to_stamp(unix_s_from_timestamp_its(f.detection_time_its_ms))
     d.reference_time = ros.to_stamp(unix_s_from_timestamp_its(f.reference_time_its_ms))
-    d.termination = {v: k for k, v in TERMINATION.items()}.get(f.termination, Denm.TERMINATION_NONE)
+    d.termination = TERMINATION_CODES.get(f.termination, Denm.TERMINATION_NONE)
     d.station_type = f.station_type
     d.event_latitude_deg, d.event_longitude_deg = f.event_latitude_deg, f.event_longitude_deg
     d.cause_code = f.cause_code if f.cause_code is not None else 0

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 import queue
 from collections import Counter
-from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
@@ -34,7 +33,7 @@ from rclpy.node import Node
 from rcas_common import ros
 from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
-from rcas_v2x_bridge.cam_codec import CodecError
+from rcas_v2x_bridge.cam_codec import CamFields, CodecError
 from rcas_v2x_bridge.geonet import gn_mid
 from rcas_v2x_bridge.link import PcapWriter, ethernet_frame
 from rcas_v2x_bridge.its import (
@@ -163,33 +162,25 @@ class V2xBridgeNode(Node):
         t = self.now_s()
         send, self.cam_state = cam_due(self.cam_state, t, kinematics(state))
         if send:
-            fields = convert.cam_fields(self.make_cam(state, t))
-            if low_frequency_due(self.last_lf_t, t):
+            with_lf = low_frequency_due(self.last_lf_t, t)
+            if with_lf:
                 self.last_lf_t = t
-            else:
-                fields = replace(fields, vehicle_role=None)
-            self.transmit(cam_packet(fields, t))
+            self.transmit(cam_packet(self.own_cam(state, t, with_lf), t))
             self.counts['CAMs sent'] += 1
 
-    def make_cam(self, state: TramState, t: float) -> Cam:
-        cam = Cam()
-        cam.header.stamp = ros.to_stamp(t)
-        cam.header.frame_id = 'wgs84'
-        cam.station_id = self.station_id
-        cam.station_type = Cam.STATION_TYPE_TRAM
-        cam.generation_delta_time = generation_delta_time(t)
-        cam.latitude_deg, cam.longitude_deg = state.latitude_deg, state.longitude_deg
-        cam.altitude_m = math.nan
-        # 95 % bounds from the estimate's 1-sigma (1-D: 2 sigma).
-        cam.position_confidence_m = 2.0 * math.sqrt(max(state.covariance[0], 0.0))
-        cam.heading_deg = state.heading_deg
-        cam.speed_mps = state.speed_mps
-        cam.speed_confidence_mps = 2.0 * math.sqrt(max(state.covariance[4], 0.0))
-        cam.longitudinal_acceleration_mps2 = state.acceleration_mps2
-        cam.vehicle_length_m = self.length_m
-        cam.vehicle_width_m = self.width_m
-        cam.vehicle_role = Cam.VEHICLE_ROLE_PUBLIC_TRANSPORT
-        return cam
+    def own_cam(self, state: TramState, t: float, with_low_frequency: bool) -> CamFields:
+        """The CAM of our estimate at t (the low-frequency container only when it is due)."""
+        return CamFields(
+            station_id=self.station_id, station_type=Cam.STATION_TYPE_TRAM,
+            generation_delta_time=generation_delta_time(t),
+            latitude_deg=state.latitude_deg, longitude_deg=state.longitude_deg,
+            # 95 % bounds from the estimate's 1-sigma (1-D: 2 sigma)
+            position_confidence_m=2.0 * math.sqrt(max(state.covariance[0], 0.0)),
+            heading_deg=state.heading_deg, speed_mps=state.speed_mps,
+            speed_confidence_mps=2.0 * math.sqrt(max(state.covariance[4], 0.0)),
+            vehicle_length_m=self.length_m, vehicle_width_m=self.width_m,
+            longitudinal_acceleration_mps2=state.acceleration_mps2,
+            vehicle_role='publicTransport' if with_low_frequency else None)
 
     # -- received packets --------------------------------------------------------
 
