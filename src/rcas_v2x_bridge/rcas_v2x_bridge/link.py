@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import struct
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Iterator
@@ -128,7 +129,8 @@ def read_pcap(path: str | Path) -> tuple[int, list[PcapRecord]]:
 
 class PcapWriter:
     """Appends Ethernet frames to a classic pcap file (flushed per frame, so a crash
-    leaves a readable capture)."""
+    leaves a readable capture). Safe to call from a medium's reader thread and the
+    executor at once."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
@@ -136,12 +138,18 @@ class PcapWriter:
         self._file: BinaryIO = self.path.open('wb')
         self._file.write(_PCAP_HEADER.pack(_PCAP_MAGIC_US, 2, 4, 0, 0, 65535, LINKTYPE_ETHERNET))
         self._file.flush()
+        self._lock = threading.Lock()
 
     def write(self, time_s: float, frame: bytes) -> None:
         sec = int(time_s)
         usec = min(int(round((time_s - sec) * 1e6)), 999_999)
-        self._file.write(_PCAP_RECORD.pack(sec, usec, len(frame), len(frame)) + frame)
-        self._file.flush()
+        with self._lock:
+            self._file.write(_PCAP_RECORD.pack(sec, usec, len(frame), len(frame)) + frame)
+            self._file.flush()
+
+    def write_gn(self, time_s: float, gn: bytes, source_mid: int) -> None:
+        """One GN packet as the Ethernet/0x8947 broadcast frame tshark dissects."""
+        self.write(time_s, ethernet_frame(gn, source_mid))
 
     def close(self) -> None:
         self._file.close()

@@ -35,7 +35,7 @@ from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
 from rcas_v2x_bridge.cam_codec import CamFields, CodecError
 from rcas_v2x_bridge.geonet import gn_mid
-from rcas_v2x_bridge.link import PcapWriter, ethernet_frame
+from rcas_v2x_bridge.link import PcapWriter
 from rcas_v2x_bridge.its import (
     CamGenState,
     DenmEvent,
@@ -186,7 +186,7 @@ class V2xBridgeNode(Node):
 
     def tap(self, data: bytes, mid: int) -> None:
         if self.dds_pcap is not None:
-            self.dds_pcap.write(self.now_s(), ethernet_frame(data, mid))
+            self.dds_pcap.write_gn(self.now_s(), data, mid)
 
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.on_packet(bytes(frame.data))

@@ -49,7 +49,6 @@ class Medium:
         self.send_errors = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._lock = threading.Lock()
 
     # -- to be provided by a medium --------------------------------------------------
 
@@ -65,10 +64,9 @@ class Medium:
 
     # -- common ----------------------------------------------------------------------
 
-    def _tap(self, gn: bytes, mid: int | None) -> None:
+    def _tap(self, gn: bytes, mid: int) -> None:
         if self.pcap is not None:
-            with self._lock:
-                self.pcap.write(time.time(), ethernet_frame(gn, self.source_mid if mid is None else mid))
+            self.pcap.write_gn(time.time(), gn, mid)
 
     def send(self, gn: bytes) -> bool:
         """Transmit one GN packet; False (and counted) when the medium refused it."""
@@ -78,7 +76,7 @@ class Medium:
             self.send_errors += 1
             return False
         self.sent += 1
-        self._tap(gn, None)
+        self._tap(gn, self.source_mid)
         return True
 
     def start(self, on_packet: OnPacket) -> None:
