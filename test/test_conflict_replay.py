@@ -44,7 +44,8 @@ def test_graph_warns_as_early_as_the_truth(name, tmp_path):
     first = next(to_sec(w.header.stamp) - T0 for w in warnings if w.level == 2)
     print(f'{name}: warning on the true states at {out.first_warning_s:.1f} s, '
           f'from the graph on noisy sensors at {first:.1f} s; least true gap {out.min_gap_m:.2f} m')
-    # Measured: 0.2-0.4 s later than on the true states (a 0.4 m/s low speed estimate, the
-    # estimate's position noise); the closed loop with the graph in it (test_closed_loop.py)
-    # shows what covers it.
+    # Measured with the bundled tram.yaml (d_s = 1 m widened by 2 sigma): 0.2-0.4 s *before*
+    # the decision on the true states; with the widening off (k = 0) 0.1-0.3 s after it (a
+    # 0.4 m/s low speed estimate, the estimate's position noise), which is what the widening
+    # covers (test_closed_loop.py).
     assert first <= out.first_warning_s + 0.6

@@ -111,35 +111,20 @@ def run_in_the_loop(track_map: TrackMap, c: Conflict, tram: TramType, *,
         warned = False
         k = 0
         while w.running:
-            t = w.t
-            tid, s, direction, _, _ = w.mine()
-            otid, os_, odir, _, _ = w.theirs()
-            cam = w.cam()
-            a_me, a_o = w.accelerations()
-            row = (t, tid, s, direction, w.v_me, a_me, otid, os_, odir, w.v_o, a_o, cam is not None)
+            row = w.row(w.cam() is not None)
             gap = w.gap()
-            msgs = tick_messages(track_map, k, row, warned, rng, start_unix_s, namespace, model,
-                                 gap if math.isfinite(gap) else math.nan)
+            msgs = tick_messages(track_map, k, row, gap, warned, rng, start_unix_s, namespace, model)
             inputs += msgs
             for t_ns, group in groupby(sorted(msgs, key=lambda m: m[1]), key=lambda m: m[1]):
                 graph.deliver(player, t_ns, [(topic, msg) for topic, _, msg in group], stats)
             # The driver sees the graph's decision for this tick.
             latest = watcher.warnings[-1] if watcher.warnings else None
-            level = latest.level if latest is not None else 0
-            out.levels.append(level)
-            out.last_judged = latest.judged if latest is not None else False
-            if latest is not None and not latest.judged:
-                out.degraded_s += 0.1
-            if level == LEVEL_WARNING:
-                out.warnings += 1
-                if not warned:
-                    warned = True
-                    out.first_warning_s = ros.to_sec(latest.header.stamp) - start_unix_s
-                    w.driver_brakes(out.first_warning_s + reaction_time_s)
+            if out.record(row, latest.level if latest else 0, latest.judged if latest else None, gap):
+                warned = True
+                out.first_warning_s = ros.to_sec(latest.header.stamp) - start_unix_s
+                w.driver_brakes(out.first_warning_s + reaction_time_s)
             if c.other_reacts_to_denm and watcher.denm_t:
                 w.other_brakes(watcher.denm_t[0] - start_unix_s + reaction_time_s)
-            out.min_gap_m = min(out.min_gap_m, gap)
-            out.trace.append(row)
             w.advance()
             k += 1
         result = LoopResult(out, stats, watcher.denm_t[0] - start_unix_s if watcher.denm_t else math.nan)

@@ -48,8 +48,24 @@ class Outcome:
     degraded_s: float = 0.0
     last_judged: bool = True
     levels: list[int] = field(default_factory=list)
+    gaps: list[float] = field(default_factory=list)   # the true gap of every tick (World.gap)
     # per 100 ms tick: (t, my track, s, direction, v, a, other's track, s, direction, v, a, CAM sent)
     trace: list[tuple] = field(default_factory=list)
+
+    def record(self, row: tuple, level: int, judged: bool | None, gap_m: float) -> bool:
+        """Score one 100 ms tick (judged None: no decision published yet); True on the
+        first warning."""
+        self.trace.append(row)
+        self.levels.append(level)
+        self.gaps.append(gap_m)
+        self.min_gap_m = min(self.min_gap_m, gap_m)
+        self.last_judged = bool(judged)
+        if judged is False:
+            self.degraded_s += 0.1
+        if level != LEVEL_WARNING:
+            return False
+        self.warnings += 1
+        return self.warnings == 1
 
 
 def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str, float, int, float, float]:
@@ -63,9 +79,10 @@ def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str
 
 
 # The paper's d_s = 0 (Table I) is for judging the braking prediction: a driver who
-# reacts in exactly t_r then stops exactly at the other tram. In deployment d_s > 0
-# ("must be set to warn the driver beforehand"); these scenarios use 1 m.
-DEPLOYED = DecisionConfig(safety_margin_m=1.0)
+# reacts in exactly t_r then stops exactly at the other tram. On the true states these
+# scenarios judge with d_s = 1 m and nothing for uncertainty (there is none); the graph
+# in the loop deploys more (rcas_bringup.closed_loop.DEPLOYED).
+ON_TRUE_STATES = DecisionConfig(safety_margin_m=1.0)
 TRAM_WIDTH_M = 2.48
 
 
@@ -84,7 +101,6 @@ class World:
         self.brake_me_at = math.inf
         self.brake_o_at = c.other_brakes_at_s
         self.last_cam: Other | None = None
-        self.min_gap_m = math.inf
         self.foul = (0.0, 0.0)
         if c.merge_at_m is not None:
             self.foul = (track_map.fouling_distance_m(c.my_path, c.merge_at_m[0], c.other_path[0].track_id),
@@ -118,6 +134,14 @@ class World:
         self.last_cam = Other(2, t, p.latitude_deg, p.longitude_deg, p.heading_deg, self.v_o, self.length_m,
                               -c.other_decel_mps2 if braking else 0.0, 0.25, 0.25)
         return self.last_cam
+
+    def row(self, cam_sent: bool) -> tuple:
+        """This tick as the trace keeps it: (t, my track, s, direction, v, a, its track, s,
+        direction, v, a, CAM sent)."""
+        tid, s, direction, _, _ = self.mine()
+        otid, os_, odir, _, _ = self.theirs()
+        a_me, a_o = self.accelerations()
+        return (self.t, tid, s, direction, self.v_me, a_me, otid, os_, odir, self.v_o, a_o, cam_sent)
 
     def driver_brakes(self, at_s: float) -> None:
         self.brake_me_at = min(self.brake_me_at, at_s)
@@ -176,35 +200,25 @@ class World:
 
 
 def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
-                 config: DecisionConfig = DEPLOYED, length_m: float = 15.1) -> Outcome:
+                 config: DecisionConfig = ON_TRUE_STATES, length_m: float = 15.1) -> Outcome:
     """The closed loop on the true states: the decision core judges every 0.1 s."""
     out = Outcome()
     latch = WarningLatch()
     w = World(track_map, c, tram, length_m)
     while w.running:
         t = w.t
-        tid, s, direction, _, _ = w.mine()
-        otid, os_, odir, _, _ = w.theirs()
-        cam = w.cam()
+        row = w.row(w.cam() is not None)
+        _, tid, s, direction = row[:4]
         traj = predict_braking(w.v_me, tram)
         own = Own(t, tid, s, w.v_me, direction, True, length_m=length_m)
         others = [w.last_cam] if w.last_cam else []
         dec = latch.apply(t, decide(own, traj.stopping_distance_m, True, others, track_map, config,
                                     traj.t, traj.s))
-        out.levels.append(dec.level)
-        out.last_judged = dec.judged
-        if not dec.judged:
-            out.degraded_s += 0.1
-        if dec.level == LEVEL_WARNING:
-            out.warnings += 1
-            if math.isnan(out.first_warning_s):
-                out.first_warning_s = t
-                w.driver_brakes(t + config.reaction_time_s)
-                if c.other_reacts_to_denm:
-                    w.other_brakes(t + config.reaction_time_s)
-        out.min_gap_m = min(out.min_gap_m, w.gap())
-        a_me, a_o = w.accelerations()
-        out.trace.append((t, tid, s, direction, w.v_me, a_me, otid, os_, odir, w.v_o, a_o, cam is not None))
+        if out.record(row, dec.level, dec.judged, w.gap()):
+            out.first_warning_s = t
+            w.driver_brakes(t + config.reaction_time_s)
+            if c.other_reacts_to_denm:
+                w.other_brakes(t + config.reaction_time_s)
         w.advance()
     return out
 
@@ -221,9 +235,8 @@ class SensorModel:
     length_m: float = 15.1
 
 
-def tick_messages(track_map: TrackMap, k: int, row: tuple, warned: bool, rng, t0: float,
-                  namespace: str, model: SensorModel = SensorModel(),
-                  gap_m: float | None = None) -> list[tuple[str, int, object]]:
+def tick_messages(track_map: TrackMap, k: int, row: tuple, gap_m: float, warned: bool, rng, t0: float,
+                  namespace: str, model: SensorModel = SensorModel()) -> list[tuple[str, int, object]]:
     """What one 100 ms tick of a conflict puts into the bag: GNSS, IMU, (2 Hz) tachograph,
     the other's CAM bytes when it sends one (1 ms later: the radio), and the ground truth."""
     from rcas_bringup import sensors
@@ -245,12 +258,8 @@ def tick_messages(track_map: TrackMap, k: int, row: tuple, warned: bool, rng, t0
         msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(
             t_unix, model.other_id, p.latitude_deg, p.longitude_deg, p.heading_deg, v_o, model.length_m,
             accel_mps2=a_o, position_confidence_m=0.5, speed_confidence_mps=0.5))))
-    if gap_m is None:   # the leader's rear to my front
-        ox, oy, _ = track_map.xy_at(otid, os_)
-        mx, my, _ = track_map.xy_at(tid, s)
-        gap_m = math.hypot(ox - mx, oy - my) - model.length_m
     msgs.append((f'{namespace}/truth/state', ns, sensors.ground_truth(
-        t_unix, tid, s, v, a, gap_m, warned, a < 0.0)))
+        t_unix, tid, s, v, a, gap_m if math.isfinite(gap_m) else math.nan, warned, a < 0.0)))
     return msgs
 
 
@@ -271,6 +280,6 @@ def write_conflict_bag(track_map: TrackMap, out: Outcome, path, seed: int = 0,
     warned = False
     for k, row in enumerate(out.trace):
         warned = warned or out.levels[k] == LEVEL_WARNING
-        msgs += tick_messages(track_map, k, row, warned, rng, start_unix_s, namespace, model)
+        msgs += tick_messages(track_map, k, row, out.gaps[k], warned, rng, start_unix_s, namespace, model)
     msgs.sort(key=lambda m: m[1])
     return write_bag(path, msgs)
