@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from rcas_braking.model import TramType, predict_braking, quasi_static_accel, torque_after
 from rcas_collision.decision import LEVEL_WARNING, DecisionConfig, Other, Own, WarningLatch, decide
 from rcas_common import ros
-from rcas_common.track_map import Leg, TrackMap
+from rcas_common.track_map import Leg, TrackMap, place_on
 
 
 @dataclass(frozen=True)
@@ -69,13 +69,9 @@ class Outcome:
 
 
 def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str, float, int, float, float]:
-    for leg in path:
-        if d <= leg.length_m or leg is path[-1]:
-            s = leg.s_from + leg.direction * min(d, leg.length_m)
-            x, y, _ = track_map.xy_at(leg.track_id, s)
-            return leg.track_id, s, leg.direction, x, y
-        d -= leg.length_m
-    raise AssertionError('empty path')
+    leg, s = place_on(path, d)
+    x, y, _ = track_map.xy_at(leg.track_id, s)
+    return leg.track_id, s, leg.direction, x, y
 
 
 # The paper's d_s = 0 (Table I) is for judging the braking prediction: a driver who

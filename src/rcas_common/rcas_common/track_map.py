@@ -128,6 +128,18 @@ class Leg:
         return abs(self.s_to - self.s_from)
 
 
+def place_on(path: Sequence[Leg], d: float) -> tuple[Leg, float]:
+    """The leg and track position ``d`` metres along a path of legs (held at its ends)."""
+    if not path:
+        raise TrackMapError('a path needs at least one leg')
+    d = max(d, 0.0)
+    for leg in path:
+        if d <= leg.length_m or leg is path[-1]:
+            return leg, leg.s_from + leg.direction * min(d, leg.length_m)
+        d -= leg.length_m
+    raise AssertionError('unreachable')
+
+
 def default_map_path(name: str = 'depot_straight.geojson') -> Path:
     """Path of a map shipped with this package."""
     return share_file('rcas_common', f'maps/{name}')
@@ -446,15 +458,8 @@ class TrackMap:
             return cached
         back = 0.0
         while back < max_m and back < d_merge_m:
-            d = d_merge_m - back - step_m
-            leg_d = d
-            for leg in path:
-                if leg_d <= leg.length_m:
-                    x, y, _ = self.xy_at(leg.track_id, leg.s_from + leg.direction * leg_d)
-                    break
-                leg_d -= leg.length_m
-            else:
-                break
+            leg, s = place_on(path, d_merge_m - back - step_m)
+            x, y, _ = self.xy_at(leg.track_id, s)
             if self.project_on(other_track_id, x, y).distance_m >= separation_m:
                 break
             back += step_m
