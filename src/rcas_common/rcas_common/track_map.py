@@ -451,14 +451,29 @@ class TrackMap:
         """How far before a merge (``d_merge_m`` along ``path``) a tram on ``path`` starts to
         foul the other track: the last point behind the merge where the centrelines are
         closer than ``separation_m`` (two tram widths' clearance, ~3.5 m). 0 when the
-        path comes from nowhere near it. Cached: the map does not change."""
-        key = (tuple(path), round(d_merge_m, 3), other_track_id, separation_m)
+        path comes from nowhere near it.
+
+        It depends on the track geometry behind the merge only, not on where along the
+        path the tram now is (a path's first leg starts at the tram): the walk goes back
+        from the merge through the path's legs and on to the end of its first track, and
+        the result is cached per merge, so a decision 10 times a second does the walk once.
+        """
+        leg_m, s_merge = place_on(path, d_merge_m)
+        j = next(i for i, leg in enumerate(path) if leg is leg_m)
+        behind = []   # the legs behind the merge, driven backwards
+        for i in range(j, -1, -1):
+            leg = path[i]
+            s_near = s_merge if i == j else leg.s_to
+            s_far = leg.s_from if i > 0 else (0.0 if leg.direction > 0 else self._track(leg.track_id).length_m)
+            behind.append(Leg(leg.track_id, -leg.direction, s_near, s_far))
+        key = (tuple(behind), other_track_id, separation_m, step_m, max_m)
         cached = self._fouling.get(key)
         if cached is not None:
             return cached
+        reach = sum(leg.length_m for leg in behind)
         back = 0.0
-        while back < max_m and back < d_merge_m:
-            leg, s = place_on(path, d_merge_m - back - step_m)
+        while back < max_m and back < reach:
+            leg, s = place_on(behind, back + step_m)
             x, y, _ = self.xy_at(leg.track_id, s)
             if self.project_on(other_track_id, x, y).distance_m >= separation_m:
                 break

@@ -5,7 +5,7 @@ import math
 import pytest
 from pyproj import Geod
 
-from rcas_common.track_map import TrackMap, TrackMapError, default_map_path, heading_difference_deg
+from rcas_common.track_map import Leg, TrackMap, TrackMapError, default_map_path, heading_difference_deg
 
 
 def line(coords, fid='t1'):
@@ -200,3 +200,17 @@ def test_load_map_builds_once_per_file(tmp_path):
     assert load_map(path) is not first              # changed on disk: loaded again
     with pytest.raises(TrackMapError, match='cannot read map'):
         load_map(tmp_path / 'absent.geojson')
+
+
+def test_fouling_distance_is_the_geometry_behind_the_merge_walked_once():
+    net = TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+    after = Leg('approach', -1, 300.0, 0.0)
+    # the same merge seen from a tram 250 m and 120 m before it: one distance, one walk
+    far = net.fouling_distance_m((Leg('straight', -1, 250.0, 0.0), after), 250.0, 'diverging')
+    near = net.fouling_distance_m((Leg('straight', -1, 120.0, 0.0), after), 120.0, 'diverging')
+    assert far == near == pytest.approx(45.5, abs=0.5)
+    assert len(net._fouling) == 1
+    # a tram already inside the fouling zone still gets the zone's full length
+    assert net.fouling_distance_m((Leg('straight', -1, 20.0, 0.0), after), 20.0, 'diverging') == far
+    # a track that never comes near: no zone
+    assert net.fouling_distance_m((Leg('parallel', -1, 500.0, 0.0),), 300.0, 'straight') == 0.0
