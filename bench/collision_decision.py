@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -45,16 +46,21 @@ def main() -> None:
     cfg = DecisionConfig()
     brake_t = np.linspace(0.0, 5.5, 56)
     brake_s = 12.0 * brake_t - 0.5 * (12.0 / 5.5) * brake_t ** 2
-    times = []
     d = None
-    for _ in range(ns.ticks):
-        t0 = time.perf_counter()
-        d = decide(me, float(brake_s[-1]), True, others, m, cfg, brake_t, brake_s)
-        times.append(time.perf_counter() - t0)
+    for label, fresh in (('a new CAM from every tram at every tick (worst case)', True),
+                         ('the same CAMs again (between CAMs)', False)):
+        times = []
+        for k in range(ns.ticks):
+            # a new CAM moves its position: 1e-9 degree (0.1 mm) is enough to be new
+            now = ([replace(o, latitude_deg=o.latitude_deg + 1e-9 * (k + 1)) for o in others]
+                   if fresh else others)
+            t0 = time.perf_counter()
+            d = decide(me, float(brake_s[-1]), True, now, m, cfg, brake_t, brake_s)
+            times.append(time.perf_counter() - t0)
+        print(f'{label}: median {statistics.median(times) * 1e3:.2f} ms, '
+              f'95 % {np.percentile(times, 95) * 1e3:.2f} ms over {ns.ticks} ticks')
     print(f'map {path.name}; {ns.trams} trams around the own tram; decision: level {d.level}, '
           f'type {d.collision_type}, other {d.other_station_id}')
-    print(f'time per decision: median {statistics.median(times) * 1e3:.2f} ms, '
-          f'95 % {np.percentile(times, 95) * 1e3:.2f} ms over {ns.ticks} ticks')
 
 
 if __name__ == '__main__':

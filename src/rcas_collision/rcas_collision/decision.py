@@ -166,8 +166,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
     joins one of mine ahead (flank, at a merging switch). A tram on a parallel
     or crossing track that shares no path with mine never matters.
     """
-    x, y = track_map.to_xy(other.latitude_deg, other.longitude_deg)
-    candidates = track_map.nearby(x, y, config.max_lateral_m)
+    candidates = track_map.nearby_latlon(other.latitude_deg, other.longitude_deg, config.max_lateral_m)
     if not candidates:
         return None
     age = max(own.t - other.t, 0.0)

@@ -196,6 +196,7 @@ class TrackMap:
             raise TrackMapError('the map has no tracks')
         self.crs = crs
         self._fouling: dict[tuple, float] = {}
+        self._located: dict[tuple[float, float, float], tuple[Projection, ...]] = {}
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
         self.join_tolerance_m = join_tolerance_m
@@ -364,12 +365,28 @@ class TrackMap:
     def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
         """The nearest point of every track within radius_m, nearest first."""
         segs = self._segments_near(x, y, radius_m + self._index_spacing)
-        best: dict[int, Projection] = {}
-        for k in np.unique(self._owner[segs]):
-            proj = self._project(x, y, segs[self._owner[segs] == k])
-            if proj.distance_m <= radius_m:
-                best[int(k)] = proj
-        return sorted(best.values(), key=lambda p: p.distance_m)
+        if not len(segs):
+            return []
+        # every segment at once, then the nearest per track (the first of equals, as argmin)
+        u, dist2, cross = self._foot(x, y, segs)
+        owner = self._owner[segs]
+        order = np.lexsort((dist2, owner))
+        firsts = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+        out = [self._projection(int(segs[j]), float(u[j]), float(dist2[j]), float(cross[j]))
+               for j in firsts if dist2[j] <= radius_m * radius_m]
+        return sorted(out, key=lambda p: p.distance_m)
+
+    def nearby_latlon(self, lat_deg: float, lon_deg: float, radius_m: float) -> tuple[Projection, ...]:
+        """:meth:`nearby` of a WGS84 position, remembered: a CAM's position is judged at
+        every decision tick until the next CAM comes (1-10 Hz against 10 Hz), and
+        projecting it is most of a decision's time."""
+        key = (lat_deg, lon_deg, radius_m)
+        hit = self._located.get(key)
+        if hit is None:
+            if len(self._located) >= 4096:   # bounded: old positions do not come back
+                self._located.clear()
+            hit = self._located[key] = tuple(self.nearby(*self.to_xy(lat_deg, lon_deg), radius_m))
+        return hit
 
     def project_on(self, track_id: str, x: float, y: float, s_lo: float = -math.inf,
                    s_hi: float = math.inf) -> Projection:
@@ -385,22 +402,27 @@ class TrackMap:
         hits = self._index.query_ball_point((x, y), radius)
         return np.unique(self._index_seg[hits]) if hits else np.zeros(0, dtype=int)
 
-    def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:
+    def _foot(self, x: float, y: float, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per segment: the foot's fraction along it, squared distance, side (cross product)."""
         a, d, len2 = self._a[segs], self._d[segs], self._len2[segs]
         rel = np.array([x, y]) - a
         u = (np.einsum('ij,ij->i', rel, d) / len2).clip(0.0, 1.0)
         off = rel - u[:, None] * d
-        dist2 = np.einsum('ij,ij->i', off, off)
-        j = int(np.argmin(dist2))
-        i = int(segs[j])
-        cross = d[j, 0] * rel[j, 1] - d[j, 1] * rel[j, 0]
-        dist = math.sqrt(float(dist2[j]))
+        return u, np.einsum('ij,ij->i', off, off), d[:, 0] * rel[:, 1] - d[:, 1] * rel[:, 0]
+
+    def _projection(self, i: int, u: float, dist2: float, cross: float) -> Projection:
+        dist = math.sqrt(dist2)
         return Projection(
             track_id=self._ids[int(self._owner[i])],
-            s_m=float(self._s0[i] + u[j] * math.sqrt(self._len2[i])),
+            s_m=float(self._s0[i] + u * math.sqrt(self._len2[i])),
             lateral_m=math.copysign(dist, cross) if dist > 0.0 else 0.0,
             distance_m=dist,
         )
+
+    def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:
+        u, dist2, cross = self._foot(x, y, segs)
+        j = int(np.argmin(dist2))
+        return self._projection(int(segs[j]), float(u[j]), float(dist2[j]), float(cross[j]))
 
     # -- graph -------------------------------------------------------------------
 
