@@ -189,7 +189,7 @@ def decode_packet(data: bytes) -> GnPacket:
         raise CodecError('too short for a GN common header', f'{len(rest)} bytes')
     nh, header_type, tc, _flags, payload_len, _mhl, _ = _COMMON.unpack_from(rest)
     offset, seq, area = _COMMON.size, 0, None
-    if header_type in (HT_SHB,):
+    if header_type == HT_SHB:
         need = _LPV.size + 4
     elif header_type == HT_TSB:
         need = 4 + _LPV.size
