@@ -15,7 +15,6 @@ from collections import Counter
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 
 from rcas_braking.model import (
     Adhesion,
@@ -39,7 +38,7 @@ def default_tram_type_file() -> Path:
     return share_file('rcas_braking', 'config/varioLF.yaml')
 
 
-class BrakingNode(Node):
+class BrakingNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('braking', **kwargs)
         p = ros.declare_parameters(self, {
@@ -93,17 +92,40 @@ class BrakingNode(Node):
                 return GradeProfile(*ahead)
         return GradeProfile.constant(self.grade)
 
-    def on_state(self, state: TramState) -> None:
+    def invalid(self, state: TramState, status: str) -> BrakingPrediction:
         out = BrakingPrediction()
         out.header = state.header
         out.tram_type = self.tram.name
         out.initial_speed_mps = state.speed_mps
         out.stopping_distance_m = out.stopping_time_s = out.stopping_distance_upper_m = math.nan
         out.initial_torque_nm = out.grade_ahead = math.nan
+        out.valid = False
+        out.status = status
+        return out
+
+    def on_fault(self, text: str) -> None:
+        # the state being predicted gets an answer: no prediction, and why
+        if self._current is not None:
+            self.pub.publish(self.invalid(self._current, f'internal error: {text}'))
+            self._current = None
+
+    _current: TramState | None = None
+
+    def on_state(self, state: TramState) -> None:
+        self._current = state
+        out = self.invalid(state, '')
         if not state.valid:
-            out.valid = False
             out.status = f'state not valid: {state.status}'
             self.counts['invalid state'] += 1
+            self.pub.publish(out)
+            return
+        if (state.map_digest and state.map_digest != self.map.digest) or (
+                state.track_id and state.track_id not in self.map.tracks):
+            # the grade ahead would be read off another map than the estimate's
+            out.status = (f'the estimate is on map {state.map_digest or "(none)"}, braking has map '
+                          f'{self.map.digest}: one map_file for the whole tram')
+            self.counts['state on another map'] += 1
+            self.get_logger().error(out.status, throttle_duration_sec=5.0)
             self.pub.publish(out)
             return
         try:
@@ -126,6 +148,7 @@ class BrakingNode(Node):
             self.last_error = str(exc)
             self.get_logger().warning(f'no prediction: {exc}', throttle_duration_sec=1.0)
             self.pub.publish(out)
+            self._current = None
             return
         out.trajectory = [TrajectoryPoint(t_s=float(t), s_m=float(s), speed_mps=float(v))
                           for t, s, v in zip(traj.t, traj.s, traj.v, strict=True)]
@@ -137,11 +160,15 @@ class BrakingNode(Node):
         out.valid = True
         self.counts['predictions'] += 1
         self.pub.publish(out)
+        self._current = None
 
     def on_diagnostics(self) -> None:
         level = DiagnosticStatus.WARN if self.counts['rejected input'] else DiagnosticStatus.OK
+        if self.counts['state on another map'] or self.fault(self.get_clock().now().nanoseconds * 1e-9):
+            level = DiagnosticStatus.ERROR
         values = dict(sorted(self.counts.items()))
         values['last error'] = self.last_error
+        values.update(self.fault_values())
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: prediction',
             self.get_namespace(), level, f'{self.tram.name}, {self.counts["predictions"]} predictions',

@@ -4,10 +4,12 @@
 /**:
   ros__parameters:
     station_id: 1001
+    map_file: ''                # one track map for the whole tram (every node reads it; empty:
+                                # the bundled depot track). Braking and collision judge no state
+                                # made on another map (TramState.map_digest).
 
 /**/estimator:
   ros__parameters:
-    map_file: ''                # empty: the bundled depot track
     track_id: depot_1           # the field tests start on this track, facing +s
     branch_rule: multi_hypothesis   # or paper, or single_track (the paper's one-track filter)
     rate_hz: 10.0
@@ -36,7 +38,6 @@
 
 /**/collision:
   ros__parameters:
-    map_file: ''
     reaction_time_s: 1.0        # t_r (Table I)
     safety_margin_m: 1.0        # d_s deployed (Table I: 0 m, to judge the predictor, not a driver)
     uncertainty_sigmas: 2.0     # d_s widened by 2 sigma of the gap (estimate + CAM confidences); 0: the paper

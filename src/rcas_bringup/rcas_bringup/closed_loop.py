@@ -187,7 +187,9 @@ def scenarios() -> list[Scenario]:
     for kmh in (20, 40):
         out.append(Scenario(f'parallel_track_{kmh}kmh', net, Conflict(
             'passing on a parallel track', (Leg('approach', 1, 20.0, 300.0), Leg('straight', 1, 0.0, 300.0)),
-            kmh / 3.6, (Leg('parallel', -1, 500.0, 0.0),), kmh / 3.6, duration_s=30.0, expect_conflict=False),
+            # 36 s: at 40 km/h the run ends 120 m past the toe, not 6 m past the clearance
+            # point, where the branch is still being resolved and the last tick is degraded
+            kmh / 3.6, (Leg('parallel', -1, 500.0, 0.0),), kmh / 3.6, duration_s=36.0, expect_conflict=False),
             'approach', 1))
     out.append(Scenario('crossing_track_30kmh', net, Conflict(
         'a tram over the diamond crossing ahead', (Leg('approach', 1, 20.0, 300.0), Leg('straight', 1, 0.0, 300.0),

@@ -214,12 +214,23 @@ def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
     return 0
 
 
+# Nodes that read the track map: one map_file for all of them, never one per node.
+MAP_NODES = ('estimator', 'braking', 'collision')
+
+
 def parse_overrides(items: Sequence[str]) -> dict[str, list[str]]:
-    """'node.param:=value' -> {'node': ['param:=value']}."""
+    """'node.param:=value' -> {'node': ['param:=value']}; 'map_file:=FILE' -> every map node."""
     out: dict[str, list[str]] = {}
     names = {n[2] for n in NODES}
     for item in items:
+        if item.startswith('map_file:='):
+            for node in MAP_NODES:
+                out.setdefault(node, []).append(item)
+            continue
         node, _, rest = item.partition('.')
+        if rest.startswith('map_file:='):
+            raise SystemExit(f'bad override {item!r}: the track map is one parameter of the whole tram '
+                             f'(estimator, braking and collision must share it): give -p map_file:=FILE')
         if node not in names or ':=' not in rest:
             raise SystemExit(f'bad override {item!r}: expected node.param:=value with node in {sorted(names)}')
         out.setdefault(node, []).append(rest)
@@ -232,7 +243,8 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--params', type=Path, default=None, help='parameter YAML (default: bundled)')
     parser.add_argument('--processes', action='store_true', help='one process per node')
     parser.add_argument('--use-sim-time', action='store_true', help='clock from /clock (bag replay)')
-    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.PARAM:=VALUE')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.PARAM:=VALUE',
+                        help='a node parameter; map_file:=FILE (no node) sets the map of every node')
     ns = parser.parse_args(args)
     params = ns.params or default_params_file()
     overrides = parse_overrides(ns.param)

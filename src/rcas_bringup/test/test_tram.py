@@ -39,11 +39,12 @@ def test_overrides_win_over_the_parameter_file():
     assert got[('estimator', 'station_id')] == 1001         # the file where nothing overrides
 
 
-def test_processes_mode_runs_four_nodes_and_stops_on_sigint():
+def test_processes_mode_runs_four_nodes_and_stops_on_sigint(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_for_this_process()),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([sys.executable, '-m', 'rcas_bringup.tram', '--processes',
-                             '--namespace', '/t_proc', '-p', 'estimator.station_id:=42'],
+                             '--namespace', '/t_proc', '-p', 'estimator.station_id:=42',
+                             '-p', f'driver_alert.output_dir:={tmp_path}'],   # its degraded tone
                             env=env, start_new_session=True)
     try:
         with ros_context() as ctx:

@@ -13,7 +13,6 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from rclpy.node import Node
 
 from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, denm_text, write_wav
 from rcas_common import ros
@@ -24,7 +23,7 @@ def has_audio_output() -> bool:
     return shutil.which('aplay') is not None and bool(glob.glob('/dev/snd/pcmC*D*p'))
 
 
-class DriverAlertNode(Node):
+class DriverAlertNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('driver_alert', **kwargs)
         p = ros.declare_parameters(self, {

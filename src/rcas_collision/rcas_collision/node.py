@@ -16,7 +16,6 @@ from collections import Counter, OrderedDict
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.node import Node
 
 from rcas_collision.decision import (
     BRAKING_DENM_CAUSES,
@@ -39,7 +38,7 @@ UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %)
 UNKNOWN_SPEED_STD_MPS = 0.5
 
 
-class CollisionNode(Node):
+class CollisionNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('collision', **kwargs)
         p = ros.declare_parameters(self, {
@@ -147,7 +146,41 @@ class CollisionNode(Node):
             return
         self.judge(state, pred)
 
+    def on_fault(self, text: str) -> None:
+        # a callback raised: the driver is told at once that the system cannot judge
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.publish_degraded(now, f'internal error: {text}')
+
+    def publish_degraded(self, now: float, status: str) -> None:
+        msg = CollisionWarning()
+        msg.header.stamp = ros.to_stamp(now)
+        msg.judged = False
+        msg.status = status
+        msg.gap_m = msg.braking_distance_m = msg.reaction_distance_m = msg.margin_m = math.nan
+        msg.time_to_collision_s = math.inf
+        self.last = Decision(LEVEL_NONE, 0, False, msg.status)
+        self.get_logger().warning(f'degraded: {msg.status}', throttle_duration_sec=1.0)
+        self.pub.publish(msg)
+
+    def map_problem(self, state: TramState) -> str | None:
+        """Why this state cannot be judged on my map (the graph runs on two maps), or None."""
+        if state.map_digest and state.map_digest != self.map.digest:
+            return (f'the estimate is on map {state.map_digest}, collision has map {self.map.digest}: '
+                    'one map_file for the whole tram')
+        if state.valid and state.track_id not in self.map.tracks:
+            return f'the estimate is on track {state.track_id!r}, which my map does not have (map_file)'
+        return None
+
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
+        fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
+        problem = f'internal error: {fault}' if fault else self.map_problem(state)
+        if problem is not None:
+            self.counts['internal error' if fault else 'state on another map'] += 1
+            self.last_input_t = self.get_clock().now().nanoseconds * 1e-9
+            self.counts['decisions'] += 1
+            self.counts['not judged'] += 1
+            self.publish_degraded(ros.to_sec(state.header.stamp), problem)
+            return
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
                   state.direction or 1, state.valid, state.status,
                   state.branch_probability if state.hypotheses else 1.0, self.length_m,
@@ -202,16 +235,8 @@ class CollisionNode(Node):
         now = self.get_clock().now().nanoseconds * 1e-9
         if self.last_input_t is None or now - self.last_input_t <= self.input_timeout_s:
             return
-        msg = CollisionWarning()
-        msg.header.stamp = ros.to_stamp(now)
-        msg.judged = False
-        msg.status = f'no estimate or braking prediction for {now - self.last_input_t:.1f} s'
-        msg.gap_m = msg.braking_distance_m = msg.reaction_distance_m = msg.margin_m = math.nan
-        msg.time_to_collision_s = math.inf
-        self.last = Decision(LEVEL_NONE, 0, False, msg.status)
         self.counts['input timeouts'] += 1
-        self.get_logger().warning(f'degraded: {msg.status}', throttle_duration_sec=1.0)
-        self.pub.publish(msg)
+        self.publish_degraded(now, f'no estimate or braking prediction for {now - self.last_input_t:.1f} s')
 
     def on_diagnostics(self) -> None:
         d = self.last
@@ -222,8 +247,12 @@ class CollisionNode(Node):
         else:
             level = DiagnosticStatus.WARN if d.level == LEVEL_WARNING else DiagnosticStatus.OK
             text = d.status or f'level {d.level}, gap {d.gap_m:.1f} m to station {d.other_station_id}'
+        fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
+        if fault is not None:
+            level, text = DiagnosticStatus.ERROR, f'degraded: internal error: {fault}'
         values = dict(sorted(self.counts.items()))
         values['trams heard'] = len(self.others)
+        values.update(self.fault_values())
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: decision',
             self.get_namespace(), level, text, values))

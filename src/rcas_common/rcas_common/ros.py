@@ -5,13 +5,17 @@ Imports message and QoS types only; node logic stays in each package.
 
 from __future__ import annotations
 
+import functools
 import math
+import traceback
+from collections import Counter
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -110,3 +114,67 @@ def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class GuardedNode(Node):
+    """A Node whose subscription and timer callbacks never stop the executor.
+
+    An exception raised in a callback is logged with its traceback (throttled),
+    counted per callback (``callback_errors``, for the node's diagnostics) and
+    handed to :meth:`on_fault`, where a node puts its outputs in a degraded
+    state; :meth:`fault` says whether one happened within ``fault_hold_s``.
+    Without this, one bad message or one bug ends ``spin`` for every node of the
+    one-process graph.
+    """
+
+    fault_hold_s = 2.0
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self.callback_errors: Counter[str] = Counter()
+        self._last_fault: tuple[float, str] | None = None
+        super().__init__(*args, **kwargs)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any], *args: Any,
+                            **kwargs: Any) -> Any:
+        return super().create_subscription(msg_type, topic, self._guarded(callback, f'{topic} callback'),
+                                           *args, **kwargs)
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[..., Any], *args: Any,
+                     **kwargs: Any) -> Any:
+        name = f'timer {getattr(callback, "__name__", "callback")}'
+        return super().create_timer(timer_period_sec, self._guarded(callback, name), *args, **kwargs)
+
+    def _guarded(self, callback: Callable[..., Any], name: str) -> Callable[..., Any]:
+        @functools.wraps(callback)   # rclpy inspects the signature (message, message info)
+        def guarded(*args: Any) -> Any:
+            try:
+                return callback(*args)
+            except Exception as exc:  # noqa: BLE001 -- the point: nothing stops the executor
+                self.callback_errors[name] += 1
+                text = f'{name} raised {type(exc).__name__}: {exc}'
+                self._last_fault = (self.get_clock().now().nanoseconds * 1e-9, text)
+                self.get_logger().error(f'{text} (counted; the node keeps running, its outputs degraded)\n'
+                                        f'{traceback.format_exc()}', throttle_duration_sec=1.0)
+                try:
+                    self.on_fault(text)
+                except Exception as again:  # noqa: BLE001
+                    self.callback_errors['on_fault'] += 1
+                    self.get_logger().error(f'on_fault raised {type(again).__name__}: {again}',
+                                            throttle_duration_sec=1.0)
+                return None
+        return guarded
+
+    def on_fault(self, text: str) -> None:
+        """Called after a callback raised: publish the degraded output (default: nothing more)."""
+
+    def fault(self, now: float) -> str | None:
+        """The last callback fault if it happened within fault_hold_s of now (node clock)."""
+        if self._last_fault is None or now - self._last_fault[0] > self.fault_hold_s:
+            return None
+        return self._last_fault[1]
+
+    def fault_values(self) -> dict[str, int]:
+        """Diagnostics values: exceptions caught per callback."""
+        out = {f'callback exceptions: {k}': v for k, v in sorted(self.callback_errors.items())}
+        out['callback exceptions'] = sum(self.callback_errors.values())
+        return out

@@ -13,6 +13,7 @@ share.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -92,12 +93,16 @@ class MapReport:
     dead_ends: int = 0      # track ends that meet no other track
     blocked_ends: int = 0   # ends that meet others but allow no smooth move (kinks, bad joins)
     split_ways: int = 0     # ways split where another way ends inside them
+    id_key: str = 'id'      # where the track ids came from (see ID_KEYS)
+    connections: int = 0    # connectivity relations stated by the map (0: inferred from geometry)
 
     def __str__(self) -> str:
-        return (f'{self.ways} ways ({self.tracks} tracks after {self.split_ways} splits), '
+        topology = (f'connectivity from {self.connections} stated relations' if self.connections
+                    else 'connectivity inferred from geometry')
+        return (f'{self.ways} ways ({self.tracks} tracks after {self.split_ways} splits), ids from {self.id_key}, '
                 f'{self.length_km:.1f} km, {self.junctions} junctions of 3+ ends '
                 f'({self.switches} with a diverging move, {self.crossings} crossings), '
-                f'{self.dead_ends} dead ends, {self.blocked_ends} blocked ends, CRS {self.crs}, '
+                f'{self.dead_ends} dead ends, {self.blocked_ends} blocked ends, {topology}, CRS {self.crs}, '
                 f'{self.dropped_duplicate_vertices} duplicate vertices dropped')
 
 
@@ -177,7 +182,8 @@ class TrackMap:
 
     def __init__(self, tracks: dict[str, Track], crs: CRS, dropped: int = 0,
                  join_tolerance_m: float = 1.0, smooth_angle_deg: float = 150.0,
-                 tangent_m: float = 8.0, routes: dict[str, tuple[str, ...]] | None = None) -> None:
+                 tangent_m: float = 8.0, routes: dict[str, tuple[str, ...]] | None = None,
+                 connections: Sequence[Connection] = (), id_key: str = 'id') -> None:
         """Build the map and its graph.
 
         Args:
@@ -191,9 +197,13 @@ class TrackMap:
                 continues smoothly); never between a switch's two legs.
             tangent_m: Length over which an end's tangent is taken.
             routes: Route names per way id (OSM @relations refs), for scenarios.
+            connections: Connectivity the map states (railway topology exports): then
+                the moves are exactly these, ways are not split, nothing is inferred.
+            id_key: Where the ids came from, for the report.
         """
         if not tracks:
             raise TrackMapError('the map has no tracks')
+        self.digest = ''   # set by from_geojson: SHA-256 (16 hex) of the map's content
         self.crs = crs
         self._fouling: dict[tuple, float] = {}
         self._located: dict[tuple[float, float, float], tuple[Projection, ...]] = {}
@@ -201,13 +211,19 @@ class TrackMap:
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
         self.join_tolerance_m = join_tolerance_m
         ways = len(tracks)
-        tracks, splits = _split_at_t_junctions(tracks, join_tolerance_m)
+        if connections:
+            splits = 0   # a topological export: its ways end where they connect
+        else:
+            tracks, splits = _split_at_t_junctions(tracks, join_tolerance_m)
         self.tracks = tracks
         self.routes = {tid: (routes or {}).get(tid.split('#')[0], ()) for tid in tracks}
         self._ids = list(tracks)
         self._build_segments()
         self.nodes, self.node_of = _cluster_ends(tracks, join_tolerance_m)
-        self.moves = _allowed_moves(tracks, self.nodes, smooth_angle_deg, tangent_m)
+        if connections:
+            self.moves = _stated_moves(tracks, connections)
+        else:
+            self.moves = _allowed_moves(tracks, self.nodes, smooth_angle_deg, tangent_m)
         junctions = [n for n in self.nodes if len(n) >= 3]
         switches = sum(1 for n in junctions if any(len(self.moves[e]) >= 2 for e in n))
         crossings = sum(1 for n in junctions if len(n) == 4 and all(len(self.moves[e]) == 1 for e in n))
@@ -218,7 +234,7 @@ class TrackMap:
             length_km=sum(t.length_m for t in tracks.values()) / 1000.0,
             crs=f'{crs.name} (EPSG:{crs.to_epsg()})', dropped_duplicate_vertices=dropped,
             junctions=len(junctions), switches=switches, crossings=crossings, dead_ends=dead,
-            blocked_ends=blocked, split_ways=splits)
+            blocked_ends=blocked, split_ways=splits, id_key=id_key, connections=len(connections))
 
     def _build_segments(self) -> None:
         from scipy.spatial import cKDTree
@@ -267,11 +283,13 @@ class TrackMap:
             raise TrackMapError(f'{source}: expected a GeoJSON FeatureCollection')
         raw: list[tuple[str, np.ndarray]] = []
         routes: dict[str, tuple[str, ...]] = {}
-        for index, feature in enumerate(data.get('features') or []):
-            fid = str(feature.get('id', index)) if isinstance(feature, dict) else str(index)
-            geometry = feature.get('geometry') if isinstance(feature, dict) else None
-            if not geometry or geometry.get('type') != 'LineString':
-                continue  # points, polygons: not tracks
+        features = [f for f in (data.get('features') or []) if isinstance(f, dict)]
+        lines = [(i, f) for i, f in enumerate(features) if (f.get('geometry') or {}).get('type') == 'LineString']
+        id_key = _id_key([f for _, f in lines])   # points, polygons: not tracks
+        relations = [f for f in features if (f.get('properties') or {}).get('type') == 'netRelation']
+        for index, feature in lines:
+            fid = _feature_id(feature, id_key, index)
+            geometry = feature['geometry']
             coords = geometry.get('coordinates') or []
             if len(coords) < 2:
                 raise TrackMapError(f'{source}: feature {fid}: LineString with fewer than 2 points')
@@ -315,7 +333,13 @@ class TrackMap:
             azimuth, _, _ = _GEOD.inv(lonlat[:-1, 0], lonlat[:-1, 1], lonlat[1:, 0], lonlat[1:, 1])
             heading = np.mod(np.asarray(azimuth, dtype=float), 360.0)
             tracks[fid] = Track(fid, xy, s, alt if has_alt else None, heading)
-        return cls(tracks, crs, dropped, routes=routes, **options)
+        connections = [_connection(f, tracks, source) for f in relations]
+        out = cls(tracks, crs, dropped, routes=routes, connections=connections, id_key=id_key, **options)
+        # One identity for one map, whichever node loaded it: estimator, braking and
+        # collision compare it, so a graph on two different maps judges nothing.
+        canonical = json.dumps(data, sort_keys=True, separators=(',', ':')).encode()
+        out.digest = hashlib.sha256(canonical).hexdigest()[:16]
+        return out
 
     # -- coordinates -------------------------------------------------------------
 
@@ -468,6 +492,22 @@ class TrackMap:
         (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
         return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
 
+    def tangent_at(self, track_id: str, s_m: float) -> tuple[float, float]:
+        """Unit direction of increasing s at s, in the map's metric CRS."""
+        t = self._track(track_id)
+        _, _, i = self.xy_at(track_id, s_m)
+        d = t.xy[i + 1] - t.xy[i]
+        n = math.hypot(float(d[0]), float(d[1]))
+        return float(d[0]) / n, float(d[1]) / n
+
+    def grade_at(self, track_id: str, s_m: float, direction: int) -> float | None:
+        """Grade (rise over run, + uphill driving in `direction`) at s; None without heights."""
+        t = self._track(track_id)
+        if t.altitude is None:
+            return None
+        _, _, i = self.xy_at(track_id, s_m)
+        return direction * float(t.altitude[i + 1] - t.altitude[i]) / float(t.s[i + 1] - t.s[i])
+
     def fouling_distance_m(self, path: Sequence[Leg], d_merge_m: float, other_track_id: str,
                            separation_m: float = 3.5, step_m: float = 0.5, max_m: float = 120.0) -> float:
         """How far before a merge (``d_merge_m`` along ``path``) a tram on ``path`` starts to
@@ -553,6 +593,78 @@ class TrackMap:
             return self.tracks[track_id]
         except KeyError:
             raise TrackMapError(f'unknown track id {track_id!r}') from None
+
+
+# Where GeoJSON writers put a feature's id, in the order tried: the Feature's own
+# ``id`` (RFC 7946), then properties ``id`` (railway exports, QGIS), ``@id`` (OSM
+# overpass exports), ``ref`` (track numbers). A key is used only if every track
+# has it and no two share it; otherwise the feature's index names it.
+ID_KEYS = ('id', 'properties.id', 'properties.@id', 'properties.ref')
+
+
+def _id_value(feature: dict[str, Any], key: str) -> str | None:
+    if key == 'id':
+        value = feature.get('id')
+    else:
+        value = (feature.get('properties') or {}).get(key.split('.', 1)[1])
+    return None if value is None or value == '' else str(value)
+
+
+def _id_key(lines: list[dict[str, Any]]) -> str:
+    for key in ID_KEYS:
+        values = [_id_value(f, key) for f in lines]
+        if values and None not in values and len(set(values)) == len(values):
+            return key
+    return 'feature index'
+
+
+def _feature_id(feature: dict[str, Any], key: str, index: int) -> str:
+    return str(index) if key == 'feature index' else str(_id_value(feature, key))
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A connectivity relation a map states (railML 3 netRelation in GeoJSON): the end
+    ``position_a`` (0: first vertex, 1: last) of track ``a`` meets the end ``position_b``
+    of track ``b``; navigability 'Both', 'AB' (from a onto b only), 'BA' or 'None'."""
+
+    a: str
+    position_a: int
+    b: str
+    position_b: int
+    navigability: str
+
+
+def _connection(feature: dict[str, Any], tracks: dict[str, Track], source: str) -> Connection:
+    p = feature.get('properties') or {}
+    name = p.get('id', feature.get('id', '?'))
+    try:
+        c = Connection(str(p['elementA']), int(p['positionOnA']), str(p['elementB']), int(p['positionOnB']),
+                       str(p.get('navigability', 'Both')))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TrackMapError(f'{source}: netRelation {name}: needs elementA, positionOnA, elementB, '
+                            f'positionOnB ({exc})') from None
+    for tid in (c.a, c.b):
+        if tid not in tracks:
+            raise TrackMapError(f'{source}: netRelation {name}: no track {tid!r}')
+    if c.position_a not in (0, 1) or c.position_b not in (0, 1):
+        raise TrackMapError(f'{source}: netRelation {name}: positionOnA/B must be 0 or 1')
+    if c.navigability not in ('Both', 'AB', 'BA', 'None'):
+        raise TrackMapError(f'{source}: netRelation {name}: navigability {c.navigability!r} '
+                            "is not one of 'Both', 'AB', 'BA', 'None'")
+    return c
+
+
+def _stated_moves(tracks: dict[str, Track], connections: Sequence[Connection]) -> dict[End, list[End]]:
+    """Moves exactly as the map states them: arriving at an end, the ends one may leave by."""
+    moves: dict[End, list[End]] = {End(t, w): [] for t in tracks for w in (0, 1)}
+    for c in connections:
+        end_a, end_b = End(c.a, c.position_a), End(c.b, c.position_b)
+        if c.navigability in ('Both', 'AB'):
+            moves[end_a].append(end_b)
+        if c.navigability in ('Both', 'BA'):
+            moves[end_b].append(end_a)
+    return moves
 
 
 def heading_difference_deg(a: float, b: float) -> float:
@@ -670,6 +782,50 @@ def _allowed_moves(tracks: dict[str, Track], nodes: list[list[End]], smooth_angl
     moves: dict[End, list[End]] = {}
     for group in nodes:
         tangents = {e: _tangent(tracks[e.track_id], e.which, tangent_m) for e in group}
+        straight = _crossing_pairs(group, tangents)
         for a in group:
-            moves[a] = [b for b in group if b != a and float(tangents[a] @ tangents[b]) <= limit]
+            if straight is not None:
+                moves[a] = [straight[a]]   # a diamond crossing, however shallow: straight on only
+            else:
+                moves[a] = [b for b in group if b != a and float(tangents[a] @ tangents[b]) <= limit]
     return moves
+
+
+def _crossing_pairs(group: list[End], tangents: dict[End, np.ndarray],
+                    straight_deg: float = 175.0) -> dict[End, End] | None:
+    """At four ends: if they pair up into two lines that each run straight through
+    (ends at least straight_deg apart, each the other's best partner), the node is a
+    diamond crossing and only those moves exist. Without it a crossing at 3-14 degrees
+    passes the smoothness rule in every direction and becomes a pair of switches."""
+    if len(group) != 4:
+        return None
+    best = {a: min((b for b in group if b != a), key=lambda b: float(tangents[a] @ tangents[b])) for a in group}
+    limit = math.cos(math.radians(straight_deg))
+    if all(best[best[a]] == a and float(tangents[a] @ tangents[best[a]]) <= limit for a in group):
+        return best
+    return None
+
+
+def main(args: list[str] | None = None) -> int:
+    """``python -m rcas_common.track_map MAP [--ids]``: what a map file loads to."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description='Load a track map and say what it holds.')
+    parser.add_argument('map', type=Path)
+    parser.add_argument('--ids', action='store_true', help='list every track id with its length')
+    ns = parser.parse_args(args)
+    try:
+        m = TrackMap.from_geojson_file(ns.map)
+    except TrackMapError as exc:
+        print(f'error: {exc}')
+        return 1
+    print(f'{ns.map}: {m.report}; digest {m.digest}')
+    if ns.ids:
+        for tid in sorted(m.tracks):
+            heights = 'heights' if m.tracks[tid].altitude is not None else 'no heights'
+            print(f'  {tid}\t{m.tracks[tid].length_m:.1f} m\t{heights}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

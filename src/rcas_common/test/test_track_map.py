@@ -214,3 +214,82 @@ def test_fouling_distance_is_the_geometry_behind_the_merge_walked_once():
     assert net.fouling_distance_m((Leg('straight', -1, 20.0, 0.0), after), 20.0, 'diverging') == far
     # a track that never comes near: no zone
     assert net.fouling_distance_m((Leg('parallel', -1, 500.0, 0.0),), 300.0, 'straight') == 0.0
+
+
+# -- maps from real exports (issue 10.8) ----------------------------------------------
+
+_GEOD = Geod(ellps='WGS84')
+_LAT0, _LON0 = 49.83, 18.25
+
+
+def _lonlat(east_m: float, north_m: float) -> list[float]:
+    lon, lat, _ = _GEOD.fwd(_LON0, _LAT0, 90.0, east_m)
+    lon, lat, _ = _GEOD.fwd(lon, lat, 0.0, north_m)
+    return [lon, lat]
+
+
+def _way(points, **props):
+    return {'type': 'Feature', 'properties': props,
+            'geometry': {'type': 'LineString', 'coordinates': [_lonlat(*p) for p in points]}}
+
+
+@pytest.mark.parametrize('key, props, expect', [
+    ('properties.id', lambda k: {'id': f'trk-{k}'}, 'trk-0'),
+    ('properties.@id', lambda k: {'@id': f'way/{100 + k}'}, 'way/100'),
+    ('properties.ref', lambda k: {'ref': f'{k + 1}a'}, '1a'),
+    ('feature index', lambda k: {'ref': 'same'}, '0'),   # a ref shared by two: not an id
+])
+def test_track_ids_from_the_usual_places(key, props, expect):
+    m = TrackMap.from_geojson(collection(_way([(0, 0), (100, 0)], **props(0)),
+                                         _way([(0, 50), (100, 50)], **props(1))))
+    assert m.report.id_key == key and f'ids from {key}' in str(m.report)
+    assert expect in m.tracks and len(m.tracks) == 2
+
+
+def _switch_ways():
+    # a toe at (0, 0), a straight leg east and a leg curving away to the north-east
+    toe = _way([(-100, 0), (0, 0)], id='toe')
+    straight = _way([(0, 0), (100, 0)], id='straight')
+    diverging = _way([(0, 0), (30, 1.5), (60, 6), (100, 16)], id='diverging')
+    return toe, straight, diverging
+
+
+def test_stated_connectivity_is_used_instead_of_geometry():
+    m = TrackMap.from_geojson(collection(*_switch_ways()))
+    assert sorted(m.successors('toe', 1)) == [('diverging', 1), ('straight', 1)]   # inferred
+    relations = [
+        {'type': 'Feature', 'geometry': None, 'properties': {
+            'type': 'netRelation', 'id': 'r1', 'elementA': 'toe', 'positionOnA': 1,
+            'elementB': 'straight', 'positionOnB': 0, 'navigability': 'Both'}},
+        {'type': 'Feature', 'geometry': None, 'properties': {   # a spur that may only be left
+            'type': 'netRelation', 'id': 'r2', 'elementA': 'diverging', 'positionOnA': 0,
+            'elementB': 'toe', 'positionOnB': 1, 'navigability': 'AB'}},
+    ]
+    m = TrackMap.from_geojson(collection(*_switch_ways(), *relations))
+    assert m.report.connections == 2 and 'connectivity from 2 stated relations' in str(m.report)
+    assert m.successors('toe', 1) == [('straight', 1)]
+    assert m.successors('diverging', -1) == [('toe', -1)]
+    assert m.successors('straight', -1) == [('toe', -1)]
+    bad = dict(relations[0], properties=dict(relations[0]['properties'], elementB='nowhere'))
+    with pytest.raises(TrackMapError, match="netRelation r1: no track 'nowhere'"):
+        TrackMap.from_geojson(collection(*_switch_ways(), bad))
+
+
+@pytest.mark.parametrize('angle_deg', [3.0, 8.0, 14.0, 40.0, 90.0])
+def test_a_diamond_crossing_is_passable_straight_through_only(angle_deg):
+    a = math.radians(angle_deg)
+    ways = [_way([(-100, 0), (0, 0)], id='a_in'), _way([(0, 0), (100, 0)], id='a_out'),
+            _way([(-100 * math.cos(a), -100 * math.sin(a)), (0, 0)], id='b_in'),
+            _way([(0, 0), (100 * math.cos(a), 100 * math.sin(a))], id='b_out')]
+    m = TrackMap.from_geojson(collection(*ways))
+    assert m.successors('a_in', 1) == [('a_out', 1)]
+    assert m.successors('b_in', 1) == [('b_out', 1)]
+    assert m.report.crossings == 1 and m.report.switches == 0
+
+
+def test_ids_listed_on_request(capsys):
+    from rcas_common.track_map import main
+
+    assert main([str(default_map_path('test_network.geojson')), '--ids']) == 0
+    out = capsys.readouterr().out
+    assert 'ids from id' in out and 'parallel\t550.0 m' in out and 'beyond#1' in out

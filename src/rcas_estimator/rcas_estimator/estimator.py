@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,10 +23,39 @@ from rcas_estimator import kalman
 from rcas_estimator.kalman import FilterConfig, FilterState, Measurement
 
 GNSS, SPEED, ACCEL = 'gnss', 'speed', 'accel'
+GRAVITY_MPS2 = 9.80665
+
+
+class Fix(NamedTuple):
+    """A GNSS fix in the map's metric CRS with its horizontal covariance.
+
+    ``cov`` is (east-east, east-north, north-north) in m^2, as a receiver reports
+    it (sensor_msgs/NavSatFix, ENU), floored at ``min_fix_std_m``; None where the
+    receiver gives none, and then ``var_s`` of Table I stands for both axes.
+    """
+
+    x: float
+    y: float
+    cov: tuple[float, float, float] | None = None
+
+    def variance_along(self, ux: float, uy: float, default: float) -> float:
+        """Variance of the fix along a unit direction (ux, uy) of the map."""
+        if self.cov is None:
+            return default
+        ee, en, nn = self.cov
+        return ux * ux * ee + 2.0 * ux * uy * en + uy * uy * nn
 
 
 class EstimatorError(ValueError):
     """Invalid estimator configuration."""
+
+
+def unknown_track_message(track_map: TrackMap, track_id: str, shown: int = 20) -> str:
+    """Why a start track is refused: the parameter, the id, and the ids the map has."""
+    ids = sorted(track_map.tracks)
+    more = f' and {len(ids) - shown} more' if len(ids) > shown else ''
+    return (f'estimator.track_id {track_id!r} is not a track of the map ({len(ids)} tracks: '
+            f'{", ".join(ids[:shown])}{more}); leave it empty to find the track from the fixes')
 
 
 @dataclass(frozen=True)
@@ -41,8 +71,20 @@ class EstimatorConfig:
         max_position_std_m: The estimate is not valid when the standard
             deviation of s exceeds this.
         gnss_timeout_s: Without a GNSS fix for longer, the status says so.
-        max_speed_mps: Tachograph readings above this are out of range.
+        max_speed_mps: Tachograph readings above this are out of range; the
+            estimated speed is held within it (plus ``speed_margin_mps``).
         max_accel_mps2: IMU readings beyond +-this are out of range.
+        speed_margin_mps: Margin of the speed bound over ``max_speed_mps``; also
+            how fast the estimate may run backwards (a tram does not reverse in
+            service; noise at a standstill does).
+        max_tram_accel_mps2: Bound of the estimated |a|: a tram's traction gives
+            about 1.5 m/s^2 and an emergency brake with track brakes about 3.
+        max_dead_reckoning_s: Without a position fix for longer, dead reckoning
+            ends: the estimate is dropped and starts again from the next fixes.
+        min_fix_std_m: Floor of a receiver's reported standard deviation (the
+            map's own error and the antenna's place are never better).
+        imu_gravity_compensated: True when the IMU driver already removed
+            gravity from linear_acceleration (REP 145: it includes it).
     """
 
     filter: FilterConfig = field(default_factory=FilterConfig)
@@ -54,12 +96,18 @@ class EstimatorConfig:
     gnss_timeout_s: float = 2.0
     max_speed_mps: float = 30.0
     max_accel_mps2: float = 6.0
+    speed_margin_mps: float = 2.0
+    max_tram_accel_mps2: float = 4.0
+    max_dead_reckoning_s: float = 120.0
+    min_fix_std_m: float = 0.02
+    imu_gravity_compensated: bool = False
 
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise EstimatorError(f'direction must be +1 or -1, got {self.direction}')
         require(self, ('max_offtrack_m', 'max_position_std_m', 'gnss_timeout_s', 'max_speed_mps',
-                       'max_accel_mps2'), EstimatorError)
+                       'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
+                       'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
 
 
 @dataclass(frozen=True)
@@ -91,8 +139,7 @@ class TrackEstimator:
 
     def __init__(self, track_map: TrackMap, config: EstimatorConfig) -> None:
         if config.track_id and config.track_id not in track_map.tracks:
-            raise EstimatorError(f'track {config.track_id!r} is not in the map '
-                                 f'(it has {sorted(track_map.tracks)[:5]}...)')
+            raise EstimatorError(unknown_track_message(track_map, config.track_id))
         self.map = track_map
         self.config = config
         self.track_id = config.track_id
@@ -103,11 +150,22 @@ class TrackEstimator:
         self._last_stamp: dict[str, float] = {}
         self._last_gnss_t = -math.inf
         self._latest_speed: float | None = None
+        self.counters: dict[str, int] = {}
 
     # -- input -------------------------------------------------------------------
 
-    def add_gnss(self, t: float, lat_deg: float, lon_deg: float, has_fix: bool = True) -> str | None:
-        """Offer a GNSS fix; returns the rejection reason, or None if accepted."""
+    def add_gnss(self, t: float, lat_deg: float, lon_deg: float, has_fix: bool = True,
+                 covariance: tuple[float, float, float] | None = None) -> str | None:
+        """Offer a GNSS fix; returns the rejection reason, or None if accepted.
+
+        Args:
+            t: Stamp of the fix, s.
+            lat_deg: WGS84 latitude.
+            lon_deg: WGS84 longitude.
+            has_fix: False for a receiver's NO_FIX (the position is then ignored).
+            covariance: The receiver's horizontal covariance (east-east,
+                east-north, north-north) in m^2, or None where it gives none.
+        """
         if not has_fix:
             return self._reject(GNSS, 'no fix')
         if not (math.isfinite(lat_deg) and math.isfinite(lon_deg)):
@@ -117,19 +175,29 @@ class TrackEstimator:
         reason = self._check_stamp(GNSS, t)
         if reason:
             return reason
-        value = self._gnss_value(lat_deg, lon_deg)
+        if covariance is not None:
+            ee, en, nn = covariance
+            if not (all(math.isfinite(c) for c in covariance) and ee >= 0.0 and nn >= 0.0
+                    and en * en <= ee * nn * (1.0 + 1e-9)):
+                return self._reject(GNSS, 'covariance not finite or not positive semi-definite')
+            floor = self.config.min_fix_std_m ** 2
+            covariance = (max(ee, floor), en, max(nn, floor))
+        x, y = self.map.to_xy(lat_deg, lon_deg)
+        value = self._gnss_value(Fix(x, y, covariance))
         if isinstance(value, str):
             return self._reject(GNSS, value)
         return self._accept(GNSS, t, value)
 
-    def _gnss_value(self, lat_deg: float, lon_deg: float) -> float | str:
-        """The fix as a measurement of s (the front), or why it cannot be used."""
-        proj = self.map.project(lat_deg, lon_deg, [self.track_id] if self.track_id else None)
+    def _gnss_value(self, fix: Fix) -> object:
+        """The fix as a measurement (here: s of the front and its variance), or why it cannot be used."""
+        proj = self.map.project_xy(fix.x, fix.y, [self.track_id] if self.track_id else None)
         if proj.distance_m > self.config.max_offtrack_m:
             return f'fix {proj.distance_m:.0f} m off the track'
         if not self.track_id:
             self.track_id = proj.track_id
-        return proj.s_m + self.config.direction * self.config.antenna_offset_m
+        ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
+        var = max(fix.variance_along(ux, uy, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
+        return proj.s_m + self.config.direction * self.config.antenna_offset_m, var
 
     def add_speed(self, t: float, speed_mps: float) -> str | None:
         """Offer a tachograph speed (magnitude, m/s)."""
@@ -145,16 +213,46 @@ class TrackEstimator:
         self._latest_speed = speed_mps
         return self._accept(SPEED, t, speed_mps)
 
-    def add_accel(self, t: float, accel_mps2: float) -> str | None:
-        """Offer an IMU longitudinal acceleration (m/s^2, positive forward)."""
+    def add_accel(self, t: float, accel_mps2: float, pitch_sin: float | None = None) -> str | None:
+        """Offer an IMU longitudinal acceleration (m/s^2, positive forward).
+
+        Args:
+            t: Stamp, s.
+            accel_mps2: linear_acceleration.x, gravity included unless the config
+                says the driver compensated it (REP 145).
+            pitch_sin: Sine of the IMU's pitch (nose up > 0) where the driver gives
+                its orientation; None: gravity is taken from the map's grade.
+        """
         if not math.isfinite(accel_mps2):
             return self._reject(ACCEL, 'NaN acceleration')
         if abs(accel_mps2) > self.config.max_accel_mps2:
             return self._reject(ACCEL, 'acceleration out of range')
+        if pitch_sin is not None and not (math.isfinite(pitch_sin) and abs(pitch_sin) <= 0.3):
+            return self._reject(ACCEL, 'orientation not finite or pitched beyond 17 degrees')
         reason = self._check_stamp(ACCEL, t)
         if reason:
             return reason
-        return self._accept(ACCEL, t, accel_mps2)
+        return self._accept(ACCEL, t, (accel_mps2, pitch_sin))
+
+    def _own_accel(self, value: tuple[float, float | None], track_id: str, s_m: float, direction: int) -> float:
+        """The tram's own acceleration from an IMU reading: gravity removed by the IMU's
+        pitch where known, else by the map's grade at the estimated position (on a
+        4 % down-grade an uncompensated accelerometer reads 0.39 m/s^2 of braking)."""
+        accel, pitch_sin = value
+        if self.config.imu_gravity_compensated:
+            return accel
+        if pitch_sin is None:
+            grade = self.map.grade_at(track_id, s_m, direction) if track_id else None
+            if grade is None:
+                self.gravity_from = 'none (flat map, no orientation)'
+                return accel
+            self.gravity_from = 'map grade'
+            pitch_sin = grade / math.sqrt(1.0 + grade * grade)
+        else:
+            self.gravity_from = 'IMU orientation'
+        return accel - GRAVITY_MPS2 * pitch_sin
+
+    gravity_from = 'none yet'
 
     def _check_stamp(self, sensor: str, t: float) -> str | None:
         if not math.isfinite(t):
@@ -199,20 +297,68 @@ class TrackEstimator:
             if GNSS in values:
                 self._last_gnss_t = t
             steps += self._step(t, values)
+        if self._tracking() and until_t - self._last_fix_t > self.config.max_dead_reckoning_s:
+            self.counters['dead reckoning ended'] = self.counters.get('dead reckoning ended', 0) + 1
+            self._lose(f'dead reckoning ended: no position fix for {until_t - self._last_fix_t:.0f} s '
+                       f'(max_dead_reckoning_s {self.config.max_dead_reckoning_s:.0f} s); '
+                       'starting again from the next GNSS fixes')
         return steps
+
+    lost_reason = ''
+
+    @property
+    def no_estimate_reason(self) -> str:
+        """Why :meth:`estimate` gives None: no fix yet, or dead reckoning ended."""
+        return self.lost_reason or 'no GNSS fix yet'
+
+    def _tracking(self) -> bool:
+        return self.state is not None
+
+    def _lose(self, reason: str) -> None:
+        self.state = None
+        self.lost_reason = reason
 
     def _step(self, t: float, values: dict[str, object]) -> int:
         """One filter step with what was measured at t; returns the steps taken (0 or 1)."""
+        cfg = self.config.filter
         if self.state is None:
             if GNSS not in values:
                 return 0  # s is unknown until the first fix
             v0 = values.get(SPEED, self._latest_speed or 0.0)
-            self.state = kalman.initial_state(t, values[GNSS], v0, values.get(ACCEL, 0.0),
-                                              self.config.filter)
+            s0, _ = values[GNSS]
+            a0 = self._own_accel(values[ACCEL], self.track_id, s0, self.config.direction) if ACCEL in values else 0.0
+            self.state = kalman.initial_state(t, s0, v0, a0, cfg)
+            self._last_fix_t = t
+            self.lost_reason = ''
             return 1
-        z = Measurement(values.get(GNSS), values.get(SPEED), values.get(ACCEL))
-        self.state = kalman.step(self.state, t, z, self.config.filter)
+        accel = None
+        if ACCEL in values:
+            accel = self._own_accel(values[ACCEL], self.track_id, self.state.s, self.config.direction)
+        s_meas = None
+        if GNSS in values:
+            s_meas, var = values[GNSS]
+            cfg = replace(cfg, var_s=var)
+            self._last_fix_t = t
+        z = Measurement(s_meas, values.get(SPEED), accel)
+        self.state = self._bounded(kalman.step(self.state, t, z, cfg))
         return 1
+
+    _last_fix_t = -math.inf
+
+    def _bounded(self, st: FilterState) -> FilterState:
+        """The state held within what a tram can do: |v| and |a| bounded (dead reckoning
+        must not extrapolate an acceleration for minutes), counted when it bites."""
+        c = self.config
+        v_lo, v_hi = -c.speed_margin_mps, c.max_speed_mps + c.speed_margin_mps
+        a_hi = c.max_tram_accel_mps2
+        if v_lo <= st.v <= v_hi and -a_hi <= st.a <= a_hi:
+            return st
+        self.counters['state bounded (speed or acceleration)'] = (
+            self.counters.get('state bounded (speed or acceleration)', 0) + 1)
+        x = st.x.copy()
+        x[kalman.V] = min(max(x[kalman.V], v_lo), v_hi)
+        x[kalman.A] = min(max(x[kalman.A], -a_hi), a_hi)
+        return FilterState(st.t, x, st.P)
 
     # -- output ------------------------------------------------------------------
 

@@ -14,9 +14,27 @@ reaches a switch whose toe it enters, it needs a branch:
   same mechanism settles the track (parallel tracks) and the driving direction.
 
 Every measurement passes a chi-square gate on its innovation: a wheel-slip
-speed spike or a multipath jump of tens of metres is rejected and counted.
+speed spike or a multipath jump of tens of metres is rejected and counted. A
+sensor rejected for ``reexamine_after_s`` in a row while its readings agree
+with each other is not locked out for good: the filter's uncertainty of that
+state is widened until the reading can pass (an uncompensated grade, a
+diverged filter).
+
+GNSS errors are not white: a receiver's error stays much the same for tens of
+seconds. So the cross-track offset of the fixes from each hypothesis' track
+is judged against a slowly varying bias (first-order Gauss-Markov,
+``lateral_tau_s``, carrying ``correlated_share`` of the fix variance plus the
+map's own error), not as independent evidence per fix: a constant offset says
+nothing about which leg is right; an offset that changes as the legs diverge
+does. A fix reports its own covariance (RTK: centimetres), so good fixes
+decide a branch within metres and poor ones do not decide it at all.
+
 Without GNSS the filter dead-reckons on the tachograph and IMU, its covariance
-growing until the estimate is no longer valid.
+growing until the estimate is no longer valid; after ``max_dead_reckoning_s``
+without a position fix it is dropped. Fixes that fit no hypothesis for
+``relocalise_after_s`` (and agree with each other and with the tachograph)
+start it again from GNSS, the direction taken from their motion. Speed and
+acceleration are held within a tram's physical limits, s within its path.
 """
 
 from __future__ import annotations
@@ -28,7 +46,8 @@ import numpy as np
 
 from rcas_common.track_map import Projection, TrackMap
 from rcas_estimator import kalman
-from rcas_estimator.estimator import ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, TrackEstimator
+from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix,
+                                      TrackEstimator, unknown_track_message)
 from rcas_estimator.kalman import FilterConfig, FilterState
 
 CHI2_1DOF = 10.83  # p = 0.001
@@ -65,6 +84,10 @@ class Hypothesis:
     closer_count: dict[int, int] = field(default_factory=dict)
     gnss_misses: int = 0
     lateral_ema: float = 0.0  # running mean of the fixes' signed offset from its track (~1 s)
+    bias: float = 0.0         # GNSS cross-track bias, left of the driving direction, m
+    bias_var: float = -1.0    # its variance (< 0: not started)
+    bias_t: float = -math.inf
+    gate_runs: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # sensor: (t, z) rejected in a row
 
     def leg_at(self, d: float) -> PathLeg:
         for leg in reversed(self.legs):
@@ -88,7 +111,13 @@ class NetworkConfig:
     max_hypotheses: int = 12
     outlier_share: float = 0.05      # robust likelihood: share of fixes that may be outliers
     paper_reset_fixes: int = 5       # paper rule: fixes closer to another branch before a reset
-    relocalise_after: int = 30       # consecutive rejected fixes before starting again from GNSS
+    relocalise_after: int = 5        # fixes that fit no hypothesis, in a row and consistent, ...
+    relocalise_after_s: float = 2.0  # ... over this long, before starting again from GNSS
+    lateral_tau_s: float = 30.0      # correlation time of the GNSS cross-track error
+    correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias ...
+    learn_correlation: bool = True   # ... learned from the fixes' autocorrelation (False: the prior only)
+    map_std_m: float = 0.3           # the map centreline's own (slowly varying) error
+    reexamine_after_s: float = 3.0   # a sensor gated out this long in a row (self-consistent) widens P
     birth_every: int = 10            # steps between looks for nearby tracks no hypothesis is on
     birth_radius_m: float = 10.0     # ... that close to the best estimate
     birth_share: float = 1e-3        # the prior share a new-born hypothesis starts with
@@ -97,6 +126,8 @@ class NetworkConfig:
     def __post_init__(self) -> None:
         if self.branch_rule not in BRANCH_RULES:
             raise ValueError(f'branch_rule must be one of {BRANCH_RULES}, got {self.branch_rule!r}')
+        if not 0.0 <= self.correlated_share < 1.0:
+            raise ValueError(f'correlated_share must be in [0, 1), got {self.correlated_share!r}')
 
 
 class NetworkEstimator(TrackEstimator):
@@ -104,21 +135,31 @@ class NetworkEstimator(TrackEstimator):
 
     def __init__(self, track_map: TrackMap, config: EstimatorConfig,
                  network: NetworkConfig = NetworkConfig()) -> None:
+        if config.track_id and config.track_id not in track_map.tracks:
+            raise EstimatorError(unknown_track_message(track_map, config.track_id))
         super().__init__(track_map, replace(config, track_id=''))
         self.net = network
         self.hyps: list[Hypothesis] = []
         self.known_direction = config.direction if config.track_id else 0
         self.start_track = config.track_id
-        self.counters: dict[str, int] = {'branch resets (paper rule)': 0, 'relocalisations': 0,
-                                         'hypotheses spawned': 0}
+        self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})
+        self._unfit: list[tuple[float, Fix]] = []       # fixes no hypothesis took, in a row
+        self._speeds: list[tuple[float, float]] = []    # recent tachograph readings (t, v)
 
     # -- inputs ------------------------------------------------------------------
 
-    def _gnss_value(self, lat_deg: float, lon_deg: float) -> tuple[float, float] | str:
-        x, y = self.map.to_xy(lat_deg, lon_deg)
-        if self.map.distance_to_nearest(x, y) > self.config.max_offtrack_m:
+    def _gnss_value(self, fix: Fix) -> Fix | str:
+        if self.map.distance_to_nearest(fix.x, fix.y) > self.config.max_offtrack_m:
             return f'fix more than {self.config.max_offtrack_m:.0f} m off every track'
-        return (x, y)
+        return fix
+
+    def _tracking(self) -> bool:
+        return bool(self.hyps)
+
+    def _lose(self, reason: str) -> None:
+        self.hyps = []
+        self._unfit = []
+        self.lost_reason = reason
 
     def _filter_time(self) -> float:
         return self.hyps[0].state.t if self.hyps else -math.inf
@@ -127,20 +168,26 @@ class NetworkEstimator(TrackEstimator):
 
     def _step(self, t: float, values: dict[str, object]) -> int:
         cfg = self.config.filter
+        if SPEED in values:
+            self._speeds = [(ts, v) for ts, v in self._speeds if ts > t - 10.0] + [(t, float(values[SPEED]))]
         if not self.hyps:
             if GNSS not in values:
                 return 0
-            self._initialise(t, values)
+            self._initialise(t, values[GNSS])
             return 1
         for h in self.hyps:
             h.state = kalman.predict(h.state, t, cfg)
         self._extend_paths()
         if SPEED in values:
-            self._scalar_update(kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
+            self._scalar_update(t, kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
         if ACCEL in values:
-            self._scalar_update(kalman.A, float(values[ACCEL]), cfg.var_a, ACCEL, CHI2_1DOF)
+            self._scalar_update(t, kalman.A, values[ACCEL], cfg.var_a, ACCEL, CHI2_1DOF)
         if GNSS in values:
-            self._gnss_update(*values[GNSS])
+            self._gnss_update(t, values[GNSS])
+        if not self.hyps:
+            return 1  # relocalisation found no track near the fixes
+        for h in self.hyps:
+            h.state = self._bounded(h.state)
         self._steps += 1
         if self.net.branch_rule != 'paper' and self._steps % self.net.birth_every == 0:
             self._births()
@@ -183,19 +230,40 @@ class NetworkEstimator(TrackEstimator):
                                         top.log_w + math.log(self.net.birth_share)))
             self.counters['hypotheses spawned'] += 1
 
-    def _initialise(self, t: float, values: dict[str, object], speed: float | None = None) -> None:
-        x, y = values[GNSS]
+    def _initialise(self, t: float, fix: Fix, recent: list[tuple[float, Fix]] = ()) -> None:
+        """Hypotheses on every track near the fix, in each direction the motion allows.
+
+        Args:
+            t: Time of the fix.
+            fix: The fix to start from.
+            recent: Earlier fixes of the same run (relocalisation): their motion along
+                a candidate track gives its driving direction and speed. A diverged
+                state never does (it may have run backwards).
+        """
         cfg = self.config.filter
-        v0 = speed if speed is not None else float(values.get(SPEED, self._latest_speed or 0.0))
-        if self.start_track:
+        x, y = fix.x, fix.y
+        first = not self._started
+        self._started = True
+        if self.start_track and first:
             candidates = [self.map.project_xy(x, y, [self.start_track])]
         elif self.net.branch_rule == 'paper':
             candidates = [self.map.project_xy(x, y)]  # the paper: the nearest track
         else:
             candidates = self.map.nearby(x, y, self.net.init_radius_m) or [self.map.project_xy(x, y)]
-        directions = (self.known_direction,) if self.known_direction else (1, -1)
+        tacho = self._tacho_speed(t)
         self.hyps = []
         for proj in candidates:
+            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
+            var_fix = max(fix.variance_along(ux, uy, cfg.var_s), self.config.min_fix_std_m ** 2)
+            motion = self._motion_along(proj.track_id, list(recent) + [(t, fix)], var_fix)
+            if motion is not None and not (self.start_track and first):
+                directions, v0 = (motion[0],), tacho if tacho is not None else motion[1]
+            else:
+                directions = (self.known_direction,) if self.known_direction else (1, -1)
+                v0 = tacho if tacho is not None else (motion[1] if motion else 0.0)
+            # Without a tachograph the speed is unknown: admit any a tram can drive
+            # (P0 = 1 (m/s)^2 would gate out the fixes of a tram already at 25 m/s).
+            var_v = cfg.p0[kalman.V] if tacho is not None else (0.5 * self.config.max_speed_mps) ** 2
             for direction in directions:
                 s_front = proj.s_m + direction * self.config.antenna_offset_m
                 length = self.map.tracks[proj.track_id].length_m
@@ -206,14 +274,43 @@ class NetworkEstimator(TrackEstimator):
                 behind = abs(s_front - s0)
                 leg = PathLeg(proj.track_id, direction, s0, -behind,
                               (length - s0) if direction > 0 else s0)
-                state = kalman.initial_state(t, 0.0, v0, float(values.get(ACCEL, 0.0)), cfg)
+                state = kalman.initial_state(t, 0.0, v0, 0.0, cfg)
                 # P0 = I (Table I) claims a 1 m position from a 5 m fix: on a network
                 # that overconfidence lets a wrong track or direction win before the
                 # first fixes have been averaged. Start s with the fix's own variance.
                 P = state.P.copy()
-                P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], cfg.var_s)
+                P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], var_fix) if fix.cov is None else var_fix
+                P[kalman.V, kalman.V] = var_v
                 self.hyps.append(Hypothesis([leg], FilterState(t, state.x, P)))
+        self._last_fix_t = t
+        self.lost_reason = ''
+        self._unfit = []
         self._normalise()
+
+    _started = False
+
+    def _tacho_speed(self, t: float) -> float | None:
+        """The mean tachograph reading of the last 2 s, or None without one."""
+        recent = [v for ts, v in self._speeds if ts > t - 2.0]
+        return float(np.mean(recent)) if recent else None
+
+    def _motion_along(self, track_id: str, fixes: list[tuple[float, Fix]],
+                      var_fix: float) -> tuple[int, float] | None:
+        """(direction, speed) of a run of fixes along a track, from a straight-line fit of
+        their track positions over time; None when they do not show a clear motion."""
+        if len(fixes) < 3 or fixes[-1][0] - fixes[0][0] < 1.0:
+            return None
+        ts = np.array([f[0] for f in fixes])
+        ss = np.array([self.map.project_on(track_id, f[1].x, f[1].y).s_m for f in fixes])
+        tc = ts - ts.mean()
+        slope = float(tc @ (ss - ss.mean()) / (tc @ tc))
+        resid = ss - ss.mean() - slope * tc
+        # The slope's standard error: from the scatter, never below what the fixes'
+        # own variance allows (a run of fixes may scatter less than they claim).
+        se = math.sqrt(max(float(resid @ resid) / max(len(ss) - 2, 1), 0.25 * var_fix) / float(tc @ tc))
+        if abs(slope) < max(0.5, 3.0 * se):
+            return None
+        return (1 if slope > 0.0 else -1), min(abs(slope), self.config.max_speed_mps)
 
     def _extend_paths(self) -> None:
         """Grow each path ahead; branch hypotheses at diverging switches."""
@@ -228,7 +325,14 @@ class NetworkEstimator(TrackEstimator):
                     continue
                 nexts = self.map.successors(last.track_id, last.direction)
                 if not nexts:
-                    grown.append(g)  # a dead end: the path stops here
+                    if g.state.s > last.d_end:
+                        # a dead end (buffer stop): the tram cannot be beyond it
+                        x = g.state.x.copy()
+                        x[kalman.S], x[kalman.V], x[kalman.A] = last.d_end, min(x[kalman.V], 0.0), min(x[kalman.A], 0.0)
+                        g.state = FilterState(g.state.t, x, g.state.P)
+                        self.counters['state bounded (end of track)'] = (
+                            self.counters.get('state bounded (end of track)', 0) + 1)
+                    grown.append(g)  # the path stops here
                     continue
                 legs = [self._leg_after(last, tid, d) for tid, d in nexts]
                 if len(legs) == 1 or self.net.branch_rule == 'paper':
@@ -243,7 +347,9 @@ class NetworkEstimator(TrackEstimator):
                     continue
                 share = math.log(len(legs))
                 for leg in legs:
-                    child = Hypothesis(g.legs[-7:] + [leg], g.state, g.log_w - share, last.d_end)
+                    child = replace(g, legs=g.legs[-7:] + [leg], log_w=g.log_w - share, branch_d=last.d_end,
+                                    alternatives=[], closer_count={},
+                                    gate_runs={k: list(v) for k, v in g.gate_runs.items()})
                     todo.append(child)
                     self.counters['hypotheses spawned'] += 1
         self.hyps = grown
@@ -262,8 +368,8 @@ class NetworkEstimator(TrackEstimator):
     _last_xy: tuple[float, float] | None = None
 
     def _project_on_path(self, legs: list[PathLeg], d: float, x: float, y: float,
-                         window: float = 60.0) -> tuple[float, Projection] | None:
-        """The fix projected onto the legs of a path near d: (d_meas, projection)."""
+                         window: float = 60.0) -> tuple[float, Projection, PathLeg] | None:
+        """The fix projected onto the legs of a path near d: (d_meas, projection, leg)."""
         best = None
         for leg in legs:
             lo, hi = max(leg.d_start, d - window), min(leg.d_end, d + window)
@@ -272,43 +378,153 @@ class NetworkEstimator(TrackEstimator):
             s_a, s_b = leg.s_at(lo), leg.s_at(hi)
             proj = self.map.project_on(leg.track_id, x, y, min(s_a, s_b), max(s_a, s_b))
             if best is None or proj.distance_m < best[1].distance_m:
-                best = (leg.d_start + leg.direction * (proj.s_m - leg.s_start), proj)
+                best = (leg.d_start + leg.direction * (proj.s_m - leg.s_start), proj, leg)
         return best
 
-    def _gnss_update(self, x: float, y: float) -> None:
-        self._last_xy = (x, y)
+    def _gnss_update(self, t: float, fix: Fix) -> None:
+        self._last_xy = (fix.x, fix.y)
         cfg = self.config.filter
+        floor = self.config.min_fix_std_m ** 2
         top = max(self.hyps, key=lambda h: h.log_w)
         top_rejected = False
+        taken = False
         eps = self.net.outlier_share
         for h in self.hyps:
-            hit = self._project_on_path(h.legs, h.state.s, x, y)
+            hit = self._project_on_path(h.legs, h.state.s, fix.x, fix.y)
             if hit is None:
+                # far from anywhere on its path (a run-away state): a miss like any other
                 h.log_w += math.log(eps * 1e-3)
+                h.gnss_misses += 1
+                top_rejected = top_rejected or h is top
                 continue
-            d_meas, proj = hit
+            d_meas, proj, leg = hit
             d_meas += self.config.antenna_offset_m
+            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
+            var_along = max(fix.variance_along(ux, uy, cfg.var_s), floor)
+            var_cross = max(fix.variance_along(-uy, ux, cfg.var_s), floor)
             innov = d_meas - h.state.s
-            S = h.state.P[0, 0] + cfg.var_s
-            chi2 = innov * innov / S + proj.distance_m ** 2 / cfg.var_s
-            gauss = math.exp(-0.5 * chi2) / (2.0 * math.pi * math.sqrt(S * cfg.var_s))
+            S = h.state.P[0, 0] + var_along
+            # Is the fix on this path at all (the gate), and how likely is its offset
+            # given the slowly varying error of the fixes so far (the weight)?
+            chi2_gate = innov * innov / S + proj.distance_m ** 2 / (var_cross + self.net.map_std_m ** 2)
+            r2, S_lat = self._lateral(h, t, proj.lateral_m * leg.direction, var_cross)
+            gauss = math.exp(-0.5 * (innov * innov / S + r2)) / (2.0 * math.pi * math.sqrt(S * S_lat))
             # Robust weight: a multipath fix must not wipe out the right hypothesis.
             h.log_w += math.log((1.0 - eps) * gauss + eps * 1e-4)
             h.lateral_ema = 0.9 * h.lateral_ema + 0.1 * proj.lateral_m
-            if chi2 > CHI2_2DOF:
+            if chi2_gate > CHI2_2DOF:
                 h.gnss_misses += 1
                 if h is top:
                     top_rejected = True
                 continue
             h.gnss_misses = 0
-            h.state = kalman.update_scalar(h.state, kalman.S, d_meas, cfg.var_s)
+            taken = True
+            h.state = kalman.update_scalar(h.state, kalman.S, d_meas, var_along)
             if self.net.branch_rule == 'paper':
-                self._paper_check(h, x, y, proj.distance_m)
+                self._paper_check(h, fix.x, fix.y, proj.distance_m)
+        if taken:
+            self._last_fix_t = t
+            self._unfit = []
+            self._learn_correlation(t, top, fix)
+        else:
+            self._unfitting(t, fix)
         if top_rejected:
             self.rejected['gnss: innovation beyond the chi-square gate'] += 1
-            if top.gnss_misses >= self.net.relocalise_after:
-                self.counters['relocalisations'] += 1
-                self._initialise(top.state.t, {GNSS: (x, y)}, speed=top.state.v)
+
+    def _lateral(self, h: Hypothesis, t: float, offset: float, var_cross: float) -> tuple[float, float]:
+        """The fix's cross-track offset (left of the driving direction) against the
+        hypothesis' GNSS bias: (squared normalised residual, its variance); updates the bias.
+
+        The bias is a first-order Gauss-Markov process: it keeps most of its value
+        from fix to fix, so a constant offset is absorbed after the first fixes,
+        while an offset that grows (a leg diverging from where the fixes are) is not.
+        """
+        share = self._share
+        corr = share * var_cross + self.net.map_std_m ** 2
+        white = max((1.0 - share) * var_cross, self.config.min_fix_std_m ** 2)
+        if h.bias_var < 0.0:
+            b, Pb = 0.0, corr
+        else:
+            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.lateral_tau_s)
+            b, Pb = phi * h.bias, phi * phi * h.bias_var + (1.0 - phi * phi) * corr
+            # held within what the bias model now allows: once the fixes have shown
+            # themselves white, an offset absorbed at the start is no longer excused
+            lim = 3.0 * math.sqrt(corr)
+            b, Pb = min(max(b, -lim), lim), min(Pb, corr)
+        S = Pb + white
+        r = offset - b
+        K = Pb / S
+        h.bias, h.bias_var, h.bias_t = b + K * r, (1.0 - K) * Pb, t
+        return r * r / S, S
+
+    @property
+    def _share(self) -> float:
+        """The share of a fix's cross-track variance that is slow bias: the lag-1
+        autocorrelation of the best hypothesis' offsets about their mean (about 0 for
+        white fixes, near 1 for a receiver whose error stays for tens of seconds),
+        blended with the configured prior until enough fixes have been seen. About
+        the mean: a constant offset (a wrong parallel track) is not correlation."""
+        n, sx, sxx, sxy = self._corr_sums
+        prior = self.net.correlated_share
+        if n < 2.0 or not self.net.learn_correlation:
+            return prior
+        m = sx / n
+        var, cov = sxx / n - m * m, sxy / n - m * m
+        # less two standard errors of an autocorrelation (1/sqrt(n)): white fixes give 0
+        rho = min(max(cov / var - 2.0 / math.sqrt(n), 0.0), 0.95) if var > 1e-12 else prior
+        n_prior = 10.0
+        return (n_prior * prior + n * rho) / (n_prior + n)
+
+    _corr_sums = (0.0, 0.0, 0.0, 0.0)
+    _corr_prev: tuple[float, float] | None = None
+
+    def _learn_correlation(self, t: float, top: Hypothesis, fix: Fix) -> None:
+        hit = self._project_on_path(top.legs, top.state.s, fix.x, fix.y)
+        if hit is None:
+            return
+        offset = hit[1].lateral_m * hit[2].direction
+        prev = self._corr_prev
+        self._corr_prev = (t, offset)
+        if prev is None or t - prev[0] > 1.5:
+            return
+        keep = math.exp(-(t - prev[0]) / 20.0)  # an exponential window of ~20 s
+        n, sx, sxx, sxy = self._corr_sums
+        self._corr_sums = (keep * n + 1.0, keep * sx + 0.5 * (offset + prev[1]),
+                           keep * sxx + 0.5 * (offset * offset + prev[1] * prev[1]),
+                           keep * sxy + offset * prev[1])
+
+    def _unfitting(self, t: float, fix: Fix) -> None:
+        """A fix no hypothesis took. A run of them that agree with each other (and with
+        the tachograph) for relocalise_after_s starts the estimate again from GNSS:
+        whatever happened before, consistent fixes are not ignored for long."""
+        if self._unfit:
+            t0, prev = self._unfit[-1]
+            var = (prev.variance_along(1.0, 0.0, self.config.filter.var_s)
+                   + fix.variance_along(1.0, 0.0, self.config.filter.var_s)
+                   + prev.variance_along(0.0, 1.0, self.config.filter.var_s)
+                   + fix.variance_along(0.0, 1.0, self.config.filter.var_s))
+            reach = (self.config.max_speed_mps + self.config.speed_margin_mps) * (t - t0) + 4.0 * math.sqrt(var)
+            if math.hypot(fix.x - prev.x, fix.y - prev.y) > reach:
+                self._unfit = []  # a jump: the run starts again here
+        self._unfit.append((t, fix))
+        if len(self._unfit) < self.net.relocalise_after or t - self._unfit[0][0] < self.net.relocalise_after_s:
+            return
+        tacho = self._tacho_speed(t)
+        if tacho is not None:
+            proj = self.map.project_xy(fix.x, fix.y)
+            ss = [self.map.project_on(proj.track_id, f.x, f.y).s_m for _, f in self._unfit]
+            ts = [tt for tt, _ in self._unfit]
+            speed = abs(ss[-1] - ss[0]) / (ts[-1] - ts[0])
+            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
+            var = fix.variance_along(ux, uy, self.config.filter.var_s)
+            # fixes that move unlike the wheels (an inertial drift reported as a fix)
+            if abs(speed - tacho) > max(1.5, 3.0 * math.sqrt(2.0 * var) / (ts[-1] - ts[0])):
+                self.rejected['gnss: unfit fixes move unlike the tachograph (not relocalised)'] += 1
+                self._unfit = self._unfit[1:]
+                return
+        self.counters['relocalisations'] += 1
+        run, self._unfit = self._unfit, []
+        self._initialise(t, fix, run[:-1])
 
     def _paper_check(self, h: Hypothesis, x: float, y: float, distance: float) -> None:
         """Paper rule: several fixes in a row closer to another branch reset the filter there."""
@@ -327,16 +543,38 @@ class NetworkEstimator(TrackEstimator):
                 self.counters['branch resets (paper rule)'] += 1
                 return
 
-    def _scalar_update(self, index: int, z: float, var: float, sensor: str, gate: float) -> None:
+    def _scalar_update(self, t: float, index: int, z: object, var: float, sensor: str, gate: float) -> None:
         top = max(self.hyps, key=lambda h: h.log_w)
         for h in self.hyps:
-            innov = z - h.state.x[index]
+            value = float(z) if sensor != ACCEL else self._own_accel(z, *h.place(h.state.s))
+            innov = value - h.state.x[index]
             S = h.state.P[index, index] + var
             if innov * innov / S > gate:
                 if h is top:
                     self.rejected[f'{sensor}: innovation beyond the chi-square gate'] += 1
+                self._gated_out(h, t, index, value, var, sensor)
                 continue
-            h.state = kalman.update_scalar(h.state, index, z, var)
+            h.gate_runs.pop(sensor, None)
+            h.state = kalman.update_scalar(h.state, index, value, var)
+
+    def _gated_out(self, h: Hypothesis, t: float, index: int, z: float, var: float, sensor: str) -> None:
+        """A sensor must not stay locked out by the gate while it agrees with itself: after
+        reexamine_after_s of rejections in a row whose readings are mutually consistent,
+        the filter's own uncertainty of that state is what is wrong, and it is widened."""
+        run = h.gate_runs.setdefault(sensor, [])
+        if run:
+            t0, z0 = run[-1]
+            if abs(z - z0) > 4.0 * math.sqrt(2.0 * var) + self.config.max_tram_accel_mps2 * (t - t0):
+                run.clear()  # readings that disagree with each other: noise or a fault
+        run.append((t, z))
+        if t - run[0][0] < self.net.reexamine_after_s:
+            return
+        P = h.state.P.copy()
+        P[index, index] += (z - h.state.x[index]) ** 2
+        h.state = FilterState(h.state.t, h.state.x, P)
+        run.clear()
+        key = f'gate re-examined: {sensor}'
+        self.counters[key] = self.counters.get(key, 0) + 1
 
     def _normalise(self) -> None:
         # Merge hypotheses that have come onto the same place of the same track and

@@ -15,7 +15,6 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
-from rclpy.node import Node
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
@@ -26,7 +25,7 @@ from rcas_estimator.kalman import FilterConfig
 from rcas_msgs.msg import TramState
 
 
-class EstimatorNode(Node):
+class EstimatorNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('estimator', **kwargs)
         p = self._declare()
@@ -37,8 +36,11 @@ class EstimatorNode(Node):
             track_id=p['track_id'], direction=p['driving_direction'],
             antenna_offset_m=p['antenna_offset_m'], max_offtrack_m=p['max_offtrack_m'],
             max_position_std_m=p['max_position_std_m'], gnss_timeout_s=p['gnss_timeout_s'],
-            max_speed_mps=p['max_speed_mps'])
-        self.core = make_estimator(track_map, config, p['branch_rule'])
+            max_speed_mps=p['max_speed_mps'], max_tram_accel_mps2=p['max_tram_accel_mps2'],
+            max_dead_reckoning_s=p['max_dead_reckoning_s'], min_fix_std_m=p['min_fix_std_m'],
+            imu_gravity_compensated=p['imu_gravity_compensated'])
+        self.core = make_estimator(track_map, config, p['branch_rule'])   # refuses an unknown track_id
+        self.map_digest = track_map.digest
         self.station_id = p['station_id']
         self.frame_id = track_map.report.crs
         self.published = 0
@@ -68,7 +70,18 @@ class EstimatorNode(Node):
             'max_offtrack_m': (25.0, ros.float_param('Reject fixes farther from the track, m', 1.0, 500.0)),
             'max_position_std_m': (10.0, ros.float_param('Estimate invalid above this s std, m', 0.1, 1000.0)),
             'gnss_timeout_s': (2.0, ros.float_param('No-GNSS time before dead reckoning is reported', 0.1, 60.0)),
-            'max_speed_mps': (30.0, ros.float_param('Tachograph readings above are out of range', 1.0, 100.0)),
+            'max_speed_mps': (30.0, ros.float_param(
+                'Tachograph readings above are out of range; the estimated speed is held below it + 2 m/s',
+                1.0, 100.0)),
+            'max_tram_accel_mps2': (4.0, ros.float_param('Bound of the estimated |acceleration|, m/s^2', 0.5, 10.0)),
+            'max_dead_reckoning_s': (120.0, ros.float_param(
+                'Without a position fix for longer the estimate is dropped and starts again from GNSS, s',
+                1.0, 3600.0)),
+            'min_fix_std_m': (0.02, ros.float_param(
+                "Floor of a fix's reported standard deviation (NavSatFix position_covariance), m", 0.001, 10.0)),
+            'imu_gravity_compensated': (False, ros.plain_param(
+                'True when the IMU driver removed gravity from linear_acceleration (REP 145: it is included; '
+                'then it is removed with the IMU orientation where given, else with the map grade)')),
         }
         out = ros.declare_parameters(self, d)
         if out['driving_direction'] == 0:
@@ -81,16 +94,29 @@ class EstimatorNode(Node):
     # -- inputs ------------------------------------------------------------------
 
     def on_fix(self, msg: NavSatFix) -> None:
+        # NO_FIX (-1) carries no position; FIX, SBAS and GBAS (RTK) do, weighted by their
+        # own covariance (ENU, m^2) where the driver reports one, var_s where it does not.
         has_fix = msg.status.status >= NavSatStatus.STATUS_FIX
+        cov = None
+        if msg.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN:
+            c = msg.position_covariance
+            cov = (float(c[0]), float(c[1]), float(c[4]))
         self._log(self.core.add_gnss(ros.to_sec(msg.header.stamp), msg.latitude, msg.longitude,
-                                     has_fix), 'GNSS fix')
+                                     has_fix, cov), 'GNSS fix')
 
     def on_speed(self, msg: TwistStamped) -> None:
         self._log(self.core.add_speed(ros.to_sec(msg.header.stamp), msg.twist.linear.x),
                   'tachograph speed')
 
     def on_imu(self, msg: Imu) -> None:
-        self._log(self.core.add_accel(ros.to_sec(msg.header.stamp), msg.linear_acceleration.x),
+        # orientation_covariance[0] = -1: no orientation (REP 145); else its pitch tells
+        # how much of linear_acceleration.x is gravity
+        pitch_sin = None
+        q = msg.orientation
+        norm = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
+        if msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 0.01:
+            pitch_sin = 2.0 * (q.x * q.z - q.w * q.y)  # world z of the body x axis: its rise, nose up > 0
+        self._log(self.core.add_accel(ros.to_sec(msg.header.stamp), msg.linear_acceleration.x, pitch_sin),
                   'IMU acceleration')
 
     def _log(self, reason: str | None, what: str) -> None:
@@ -107,10 +133,19 @@ class EstimatorNode(Node):
         self.pub.publish(msg)
         self.published += 1
 
+    def on_fault(self, text: str) -> None:
+        # a callback raised: say so at once, then in every state for fault_hold_s
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.pub.publish(self.to_msg(None, now))
+
     def to_msg(self, est: Estimate | None, now: float) -> TramState:
         msg = TramState()
         msg.header.frame_id = self.frame_id
         msg.station_id = self.station_id
+        msg.map_digest = self.map_digest
+        fault = self.fault(now)
+        if fault is not None:
+            est = None
         if est is None:
             # Fail loud: an explicit invalid state instead of silence.
             msg.header.stamp = ros.to_stamp(now)
@@ -120,7 +155,7 @@ class EstimatorNode(Node):
             msg.direction = self.core.config.direction
             msg.branch_probability = 0.0
             msg.valid = False
-            msg.status = 'no GNSS fix yet'
+            msg.status = f'internal error: {fault}' if fault else self.core.no_estimate_reason
             return msg
         msg.header.stamp = ros.to_stamp(est.t)
         msg.track_id = est.track_id
@@ -139,7 +174,7 @@ class EstimatorNode(Node):
         now = self.get_clock().now()
         est = self.core.estimate(now.nanoseconds * 1e-9)
         if est is None:
-            level, text = DiagnosticStatus.WARN, 'no GNSS fix yet'
+            level, text = DiagnosticStatus.WARN, self.core.no_estimate_reason
         elif not est.valid:
             level, text = DiagnosticStatus.ERROR, est.status
         else:
@@ -148,11 +183,17 @@ class EstimatorNode(Node):
         values = {f'accepted {k}': v for k, v in sorted(self.core.accepted.items())}
         values.update({f'rejected {k}': v for k, v in sorted(self.core.rejected.items())})
         values['rejected total'] = sum(self.core.rejected.values())
-        values.update(getattr(self.core, 'counters', {}))
+        values.update(self.core.counters)
+        values['IMU gravity removed by'] = self.core.gravity_from
         if est is not None:
             values['branch probability'] = f'{est.branch_probability:.3f}'
             values['hypotheses'] = est.hypotheses
         values['states published'] = self.published
+        values.update(self.fault_values())
+        fault = self.fault(now.nanoseconds * 1e-9)
+        if fault is not None:
+            level, text = DiagnosticStatus.ERROR, f'internal error: {fault}'
+
         self.diag_pub.publish(ros.diagnostics(now.to_msg(), f'{self.get_fully_qualified_name()}: estimate',
                                               self.get_namespace(), level, text, values))
 

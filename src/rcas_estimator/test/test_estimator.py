@@ -7,6 +7,7 @@ import math
 import pytest
 
 from rcas_common.track_map import TrackMap, default_map_path
+from rcas_estimator.network import make_estimator
 from rcas_estimator.estimator import EstimatorConfig, EstimatorError, TrackEstimator
 
 
@@ -106,5 +107,9 @@ def test_dead_reckoning_on_odometry_then_invalid_without_sensors(depot):
 def test_config_errors(depot):
     with pytest.raises(EstimatorError, match='direction'):
         EstimatorConfig(direction=0)
-    with pytest.raises(EstimatorError, match='not in the map'):
-        TrackEstimator(depot, EstimatorConfig(track_id='nope'))
+    for rule in ('single_track', 'multi_hypothesis', 'paper'):
+        # refused when built, naming the parameter and the map's ids (was: an argmin
+        # of an empty sequence at the first fix for the network rules)
+        with pytest.raises(EstimatorError, match=r"estimator.track_id 'nope' is not a track of the map "
+                                                 r"\(1 tracks: depot_1\)"):
+            make_estimator(depot, EstimatorConfig(track_id='nope'), rule)

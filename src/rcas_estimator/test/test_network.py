@@ -9,6 +9,7 @@ import pytest
 
 from rcas_common.track_map import TrackMap, default_map_path
 from rcas_estimator.estimator import EstimatorConfig
+from rcas_estimator import kalman
 from rcas_estimator.network import NetworkEstimator, make_estimator
 
 SPEED = 10.0
@@ -126,3 +127,153 @@ def test_paper_rule_resets_onto_the_other_branch(net):
         late.append(max(wrong) - 300.0 if wrong else 0.0)
     assert resets >= 1
     assert all(x < 200.0 for x in late)
+
+
+# -- field-grade robustness (issue 10) ------------------------------------------------
+
+def standing_then_fixes(depot, imu_bias, outage_s, seconds, tacho=False, s_true=500.0):
+    """A tram standing at s_true on the depot track, GNSS sigma 2 m, and a GNSS outage
+    from 10 s during which the IMU reads imu_bias too much (gravity left in, say)."""
+    rng = np.random.default_rng(5)
+    est = NetworkEstimator(depot, EstimatorConfig())
+    x, y, _ = depot.xy_at('depot_1', s_true)
+    log = []
+    for k in range(int(seconds * 10)):
+        t = k * 0.1
+        if not 10.0 <= t < 10.0 + outage_s:
+            est.add_gnss(t, *depot.to_latlon(x + rng.normal(0, 2.0), y + rng.normal(0, 2.0)),
+                         covariance=(4.0, 0.0, 4.0))
+        in_outage = 10.0 <= t < 10.0 + outage_s
+        est.add_accel(t, (imu_bias if in_outage else 0.0) + rng.normal(0, 0.1))
+        if tacho and k % 5 == 0:
+            est.add_speed(t, 0.0)
+        est.process(t)
+        log.append((t, est.estimate(t)))
+    return est, log
+
+
+@pytest.fixture(scope='module')
+def depot() -> TrackMap:
+    return TrackMap.from_geojson_file(default_map_path())
+
+
+def test_run_away_estimate_is_bounded_and_reacquired_from_gnss(depot):
+    # An IMU reading 0.4 m/s^2 too much and no tachograph: 50 s of dead reckoning
+    # ran the filter off the end of the 1 km track. The state stays physical, and
+    # consistent fixes start it again within 5 s of their return (issue 10.1, 10.4).
+    est, log = standing_then_fixes(depot, imu_bias=0.4, outage_s=50.0, seconds=80.0)
+    assert max(abs(e.speed_mps) for _, e in log if e) <= 32.0 + 1e-9
+    assert max(abs(e.acceleration_mps2) for _, e in log if e) <= 4.0 + 1e-9
+    assert all(-1e-6 <= e.s_m <= depot.tracks['depot_1'].length_m + 1e-6 for _, e in log if e)
+    before = [e for t, e in log if 55.0 < t < 60.0]
+    assert abs(before[-1].s_m - 500.0) > 300.0   # the run-away (the outage ends at 60 s)
+    back = next(t for t, e in log if t >= 60.0 and e and e.valid and abs(e.s_m - 500.0) < 5.0)
+    assert back - 60.0 < 5.0
+    assert est.counters['relocalisations'] >= 1
+    assert all(abs(e.s_m - 500.0) < 6.0 and abs(e.speed_mps) < 1.0 for t, e in log if t > back + 2.0)
+
+
+def test_dead_reckoning_ends_then_starts_again_from_gnss(depot):
+    est, log = standing_then_fixes(depot, imu_bias=0.0, outage_s=150.0, seconds=170.0, tacho=True)
+    gone = [t for t, e in log if e is None]
+    assert gone and abs(gone[0] - (10.0 + 120.0)) < 0.15   # max_dead_reckoning_s after the last fix
+    assert 'dead reckoning ended' in est.lost_reason or est.counters['dead reckoning ended'] == 1
+    assert log[-1][1] is not None and log[-1][1].valid and abs(log[-1][1].s_m - 500.0) < 5.0
+
+
+def test_start_while_moving_without_tachograph(net):
+    # GNSS only, already at 25 m/s: valid and at the right speed within seconds (issue 10.3)
+    rng = np.random.default_rng(1)
+    est = NetworkEstimator(net, EstimatorConfig())
+    out = []
+    for k in range(80):
+        t = k * 0.1
+        x, y, _ = net.xy_at('straight', 10.0 + 25.0 * t)
+        est.add_gnss(t, *net.to_latlon(x + rng.normal(0, 1.5), y + rng.normal(0, 1.5)),
+                     covariance=(2.25, 0.0, 2.25))
+        est.process(t)
+        out.append((t, est.estimate(t)))
+    late = [e for t, e in out if t >= 3.0]
+    assert all(e.valid and e.direction == 1 for e in late)
+    assert max(abs(e.speed_mps - 25.0) for e in late) < 1.5
+    assert est.rejected['gnss: innovation beyond the chi-square gate'] <= 3
+
+
+def test_relocalisation_takes_its_direction_from_the_motion(net):
+    # A filter that ran backwards (a bogus speed during an outage) is started again
+    # driving the way the fixes move, never with its diverged signed speed (issue 10.2).
+    est, _ = drive(net, 'straight', seed=3, seconds=20.0)
+    top = max(est.hyps, key=lambda h: h.log_w)
+    top.state = kalman.FilterState(top.state.t, np.array([top.state.s - 150.0, -30.0, 0.0]), top.state.P)
+    rng = np.random.default_rng(9)
+    for k in range(200, 300):
+        t = k * 0.1
+        x, y, _ = net.xy_at('straight', 60.0 + SPEED * t - 300.0)
+        est.add_gnss(t, *net.to_latlon(x + rng.normal(0, 2.0), y + rng.normal(0, 2.0)))
+        est.add_speed(t, SPEED)
+        est.process(t)
+    e = est.estimate(29.9)
+    assert est.counters['relocalisations'] >= 1
+    assert e.direction == 1 and abs(e.speed_mps - SPEED) < 1.0 and e.track_id == 'straight'
+
+
+def test_receiver_covariance_weighs_the_fix(depot):
+    # the same fix claimed at 2 cm (RTK) pulls s to it; claimed at 10 m it barely moves s
+    pulls = []
+    for cov in ((4e-4, 0.0, 4e-4), (100.0, 0.0, 100.0)):
+        est = NetworkEstimator(depot, EstimatorConfig(track_id='depot_1'))
+        x, y, _ = depot.xy_at('depot_1', 100.0)
+        est.add_gnss(0.0, *depot.to_latlon(x, y), covariance=(25.0, 0.0, 25.0))
+        est.add_speed(0.0, 0.0)
+        est.process(0.0)
+        x, y, _ = depot.xy_at('depot_1', 104.0)
+        est.add_gnss(0.1, *depot.to_latlon(x, y), covariance=cov)
+        est.process(0.1)
+        pulls.append(est.estimate(0.1).s_m - 100.0)
+    assert pulls[0] > 3.9 and pulls[1] < 1.2
+    est = NetworkEstimator(depot, EstimatorConfig())
+    assert est.add_gnss(0.0, 49.8, 18.2, covariance=(math.nan, 0.0, 1.0)) == \
+        'covariance not finite or not positive semi-definite'
+
+
+def downgrade_run(compensated_by_driver: bool, seed: int = 0, seconds: float = 60.0):
+    """A tram on a 4 % down-grade: accelerates at 0.8 m/s^2 to 12 m/s, cruises, brakes
+    at 1 m/s^2; its accelerometer senses gravity (REP 145), -0.39 m/s^2 here."""
+    track = TrackMap.from_geojson_file(default_map_path('depot_downgrade_4pct.geojson'))
+    rng = np.random.default_rng(seed)
+    est = NetworkEstimator(track, EstimatorConfig(track_id='depot_1', imu_gravity_compensated=compensated_by_driver))
+    g_along = -9.80665 * 0.04 / math.sqrt(1 + 0.04 ** 2)
+    s, v, errs = 50.0, 0.0, []
+    for k in range(int(seconds * 10)):
+        t = k * 0.1
+        a = 0.8 if v < 12.0 and t < 40.0 else (0.0 if t < 40.0 else (-1.0 if v > 0.0 else 0.0))
+        x, y, _ = track.xy_at('depot_1', s)
+        est.add_gnss(t, *track.to_latlon(x + rng.normal(0, 5.0), y + rng.normal(0, 5.0)))
+        est.add_accel(t, a + g_along + rng.normal(0, 0.3))
+        if k % 5 == 0:
+            est.add_speed(t, max(v + rng.normal(0, 0.5), 0.0))
+        est.process(t)
+        errs.append(est.estimate(t).speed_mps - v)
+        s += v * 0.1 + 0.5 * a * 0.01
+        v = max(v + a * 0.1, 0.0)
+    return est, np.array(errs)
+
+
+def test_gravity_is_removed_with_the_map_grade():
+    # issue 10.7: the 0.39 m/s^2 of gravity taken as braking ran the speed 2 m/s low and the
+    # gate then locked the (right) tachograph out
+    est, errs = downgrade_run(compensated_by_driver=False)
+    assert est.gravity_from == 'map grade'
+    assert np.sqrt(np.mean(errs[50:] ** 2)) < 0.3 and np.max(np.abs(errs[50:])) < 0.8
+    assert est.rejected['speed: innovation beyond the chi-square gate'] <= 3
+
+
+def test_no_sensor_stays_locked_out_by_the_gate():
+    # gravity left in (a driver said it compensates, and does not): the tachograph, right and
+    # self-consistent, is rejected for a while, then the filter's speed variance is re-examined
+    # (the IMU, biased by 0.39 m/s^2 at 10 Hz, keeps pulling: without the re-examination
+    # 85 of 120 readings were rejected, as 216 of 241 in the field)
+    est, errs = downgrade_run(compensated_by_driver=True)
+    assert est.counters['gate re-examined: speed'] >= 1
+    accepted = est.accepted['speed'] - est.rejected['speed: innovation beyond the chi-square gate']
+    assert accepted > 0.6 * est.accepted['speed']

@@ -5,6 +5,8 @@
 std_msgs/Header header           # stamp: time of the estimate; frame_id: map name
 uint32 station_id
 string track_id                  # map id of the track the estimate is on
+string map_digest                # TrackMap.digest of the estimator's map: braking and collision
+                                 # judge no state made on another map than theirs
 float64 s_m                      # track position of the front
 float64 speed_mps                # longitudinal speed, positive in the driving direction
 float64 acceleration_mps2

@@ -28,7 +28,6 @@ from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 
 from rcas_common import ros
 from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
@@ -69,7 +68,7 @@ def cam_problem(cam: Cam) -> str | None:
     return None
 
 
-class V2xBridgeNode(Node):
+class V2xBridgeNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('v2x_bridge', **kwargs)
         p = ros.declare_parameters(self, {
@@ -296,9 +295,12 @@ class V2xBridgeNode(Node):
     def on_diagnostics(self) -> None:
         rejected = sum(v for k, v in self.counts.items() if 'rejected' in k)
         failed = self.counts['send failed']
-        level = DiagnosticStatus.ERROR if failed else DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
+        fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
+        level = (DiagnosticStatus.ERROR if failed or fault
+                 else DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK)
         values = dict(sorted(self.counts.items()))
         values['stations heard'] = len(self.last_cam_t)
+        values.update(self.fault_values())
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: radio',
             self.get_namespace(), level,
