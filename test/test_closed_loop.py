@@ -13,6 +13,9 @@ from rcas_braking.model import TramType
 from rcas_braking.node import default_tram_type_file
 from rcas_bringup.bags import read_decoded
 from rcas_bringup.closed_loop import DEPLOYED, OSTRAVA_MERGES, ostrava_scenarios, run_in_the_loop, scenarios
+from rcas_bringup.conflicts import run_conflict
+from rcas_bringup.tram import merge_overrides
+from rcas_collision.decision import DecisionConfig
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import default_map_path, load_map
 
@@ -62,3 +65,31 @@ def test_a_run_is_recorded_with_its_ground_truth(tram, tmp_path):
     assert r.first_denm_s == pytest.approx(r.outcome.first_warning_s, abs=0.15)  # my DENM went out
     assert '/its_g5/frames' in o                                          # the radio, as bytes
     assert min(t.gap_m for t in truth) == pytest.approx(r.outcome.min_gap_m) and r.outcome.min_gap_m > 0.0
+
+
+PAPER_DECISION = {'collision': ['safety_margin_m:=0.0', 'uncertainty_sigmas:=0.0']}
+
+
+@pytest.mark.parametrize('kmh', [40, 50])
+def test_down_grade_approach_warns_when_eq3_becomes_true(kmh, tram):
+    # issue 10.7: on a 4 % down-grade the accelerometer senses 0.39 m/s^2 of gravity; taken
+    # as braking it ran the speed low and the warning came late. Eq. 3 on the true state
+    # (the true braking on the grade) against the graph on noisy sensors, paper decision.
+    s = SCENARIOS[f'standing_leader_downgrade_4pct_{kmh}kmh']
+    track_map = load_map(s.map_file)
+    truth = run_conflict(track_map, s.conflict, tram, DecisionConfig(safety_margin_m=0.0))
+    lags, late = [], []
+    for seed in (7, 8):
+        o = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(PAPER_DECISION), seed=seed).outcome
+        lags.append(o.first_warning_s - truth.first_warning_s)
+        left_in = s.overrides(merge_overrides(PAPER_DECISION, {'estimator': ['imu_gravity_compensated:=true']}))
+        late.append(run_in_the_loop(track_map, s.conflict, tram, overrides=left_in, seed=seed).outcome)
+    print(f'{kmh} km/h: eq. 3 true at {truth.first_warning_s:.1f} s; graph lags {lags}; gravity left in: '
+          f'{[round(o.first_warning_s - truth.first_warning_s, 1) for o in late]} s, gaps '
+          f'{[round(o.min_gap_m, 2) for o in late]} m')
+    assert all(abs(lag) <= 0.3 + 1e-3 for lag in lags)      # stamps: float seconds; flat: within 0.2 s
+    assert all(o.first_warning_s - truth.first_warning_s >= 0.35 for o in late)
+    assert any(o.min_gap_m < 0.0 for o in late)               # the control: too late, collides
+    # and the deployed decision stops a driver braking t_r after the warning clear
+    o = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(DEPLOYED), seed=7).outcome
+    assert o.warnings > 0 and o.min_gap_m > 2.0

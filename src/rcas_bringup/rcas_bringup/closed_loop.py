@@ -196,6 +196,12 @@ def scenarios() -> list[Scenario]:
                                                   Leg('beyond#1', 1, 0.0, 160.0)),
         30 / 3.6, (Leg('cross_south', 1, 0.0, 200.0), Leg('cross_north', 1, 0.0, 200.0)), 40 / 3.6,
         duration_s=40.0, expect_conflict=False), 'approach', 1))
+    grade = str(default_map_path('depot_downgrade_4pct.geojson'))
+    for kmh in (40, 50):
+        # the accelerometer senses gravity: 0.39 m/s^2 of apparent braking on 4 %
+        out.append(Scenario(f'standing_leader_downgrade_4pct_{kmh}kmh', grade, Conflict(
+            'standing leader on a 4 % down-grade', _depot(50.0, 1000.0), kmh / 3.6, _depot(600.0, 1000.0), 0.0,
+            duration_s=90.0)))
     out.append(Scenario('stale_cams_standing_50kmh', '', Conflict(
         'standing leader, a CAM only every 2 s (stale)', _depot(50.0, 1000.0), 50 / 3.6, _depot(600.0, 1000.0),
         0.0, cam_period_s=2.0, duration_s=90.0)))

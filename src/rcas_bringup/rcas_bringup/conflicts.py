@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from rcas_braking.model import TramType, predict_braking, quasi_static_accel, torque_after
+from rcas_braking.model import DRY, GradeProfile, TramType, predict_braking, quasi_static_accel, torque_after
 from rcas_collision.decision import LEVEL_WARNING, DecisionConfig, Other, Own, WarningLatch, decide
 from rcas_common import ros
 from rcas_common.track_map import Leg, TrackMap, place_on
@@ -80,6 +80,7 @@ def _position(track_map: TrackMap, path: tuple[Leg, ...], d: float) -> tuple[str
 # in the loop deploys more (rcas_bringup.closed_loop.DEPLOYED).
 ON_TRUE_STATES = DecisionConfig(safety_margin_m=1.0)
 TRAM_WIDTH_M = 2.48
+GRAVITY_MPS2 = 9.80665
 
 
 class World:
@@ -145,12 +146,22 @@ class World:
     def other_brakes(self, at_s: float) -> None:
         self.brake_o_at = min(self.brake_o_at, at_s)
 
+    def grade_me(self) -> float:
+        """The grade under my tram in my driving direction (0 where the map has no heights)."""
+        tid, s, direction, _, _ = self.mine()
+        return self.map.grade_at(tid, s, direction) or 0.0
+
+    def grade_ahead_me(self, length_m: float = 300.0) -> GradeProfile:
+        tid, s, direction, _, _ = self.mine()
+        ahead = self.map.grade_ahead(tid, s, direction, length_m)
+        return GradeProfile(*ahead) if ahead is not None else GradeProfile.constant(0.0)
+
     def accelerations(self) -> tuple[float, float]:
         t, tram = self.t, self.tram
         a_me = 0.0
         if t >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
             a_me = quasi_static_accel(self.v_me, torque_after(t - self.brake_me_at, 0.0, tram.brake_torque_nm, tram),
-                                      tram)
+                                      tram, grade=self.grade_me())
         a_o = -self.c.other_decel_mps2 if t >= self.brake_o_at and self.v_o > 0.0 else 0.0
         return a_me, a_o
 
@@ -185,8 +196,10 @@ class World:
             tk, h = self.t + k * dt / 10, dt / 10
             v0 = self.v_me
             if tk >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
+                # braking on the grade under the tram; before, the driver holds the speed
                 torque = torque_after(tk - self.brake_me_at, 0.0, tram.brake_torque_nm, tram)
-                self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram) * h, 0.0)
+                self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram, grade=self.grade_me()) * h,
+                                0.0)
             self.d_me += 0.5 * (v0 + self.v_me) * h
             v0 = self.v_o
             if tk >= self.brake_o_at - 1e-9 and self.v_o > 0.0:
@@ -205,7 +218,7 @@ def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
         t = w.t
         row = w.row(w.cam() is not None)
         _, tid, s, direction = row[:4]
-        traj = predict_braking(w.v_me, tram)
+        traj = predict_braking(w.v_me, tram, DRY, w.grade_ahead_me())
         own = Own(t, tid, s, w.v_me, direction, True, length_m=length_m)
         others = [w.last_cam] if w.last_cam else []
         dec = latch.apply(t, decide(own, traj.stopping_distance_m, True, others, track_map, config,
@@ -229,6 +242,7 @@ class SensorModel:
     antenna_offset_m: float = 2.0
     other_id: int = 1002
     length_m: float = 15.1
+    imu_senses_gravity: bool = True   # REP 145: linear_acceleration includes gravity (on a grade)
 
 
 def tick_messages(track_map: TrackMap, k: int, row: tuple, gap_m: float, warned: bool, rng, t0: float,
@@ -242,9 +256,13 @@ def tick_messages(track_map: TrackMap, k: int, row: tuple, gap_m: float, warned:
     ns = int(round(t_unix * 1e9))
     x, y, _ = track_map.xy_at(tid, s - direction * model.antenna_offset_m)   # the antenna, behind the front
     lat, lon = track_map.to_latlon(x + rng.normal(0, model.gnss_std_m), y + rng.normal(0, model.gnss_std_m))
+    sensed = a
+    grade = track_map.grade_at(tid, s, direction) if model.imu_senses_gravity else None
+    if grade:
+        sensed += GRAVITY_MPS2 * grade / math.sqrt(1.0 + grade * grade)   # nose down on a down-grade
     msgs: list[tuple[str, int, object]] = [
         (f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, model.gnss_std_m)),
-        (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, a + rng.normal(0, model.imu_std_mps2),
+        (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, sensed + rng.normal(0, model.imu_std_mps2),
                                                           model.imu_std_mps2))]
     if k % 5 == 0:
         speed = 0.0 if v == 0.0 else max(v + rng.normal(0, model.tacho_std_mps), 0.0)
