@@ -65,7 +65,10 @@ def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
         gdt = int(r['cam.generationDeltaTime'])
         candidates = [s for k in (gdt, (gdt - 100) % 65536) for s in by_gdt.get(k, [])]
         assert candidates, f'no estimate near generationDeltaTime {gdt}'
-        best = min(candidates, key=lambda s: abs(s.latitude_deg * 1e7 - int(r['its.latitude'])))
+        # the estimate of this 100 ms or the one before: the one whose position the CAM carries
+        # (by latitude alone two ticks 2 cm apart on an ENE track can tie)
+        best = min(candidates, key=lambda s: abs(s.latitude_deg * 1e7 - int(r['its.latitude']))
+                   + abs(s.longitude_deg * 1e7 - int(r['its.longitude'])))
         assert int(r['its.latitude']) == pytest.approx(best.latitude_deg * 1e7, abs=0.5)
         assert int(r['its.longitude']) == pytest.approx(best.longitude_deg * 1e7, abs=0.5)
         # a CAM's speed is a magnitude: a noisy estimate just below zero at standstill goes out as 0

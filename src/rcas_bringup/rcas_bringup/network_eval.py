@@ -11,7 +11,7 @@ import numpy as np
 from rcas_bringup.network_scenario import NetworkRun
 from rcas_common.track_map import TrackMap
 from rcas_estimator.estimator import EstimatorConfig
-from rcas_estimator.network import make_estimator
+from rcas_estimator.network import NetworkConfig, make_estimator
 
 
 @dataclass
@@ -28,22 +28,31 @@ class Score:
     update_us: list[float] = field(default_factory=list)
     unobservable: int = 0              # branches never more than 5 m apart (they rejoin)
     in_outage: int = 0                 # clearance point passed without GNSS: scored from the first fix
+    believed_wrong: int = 0            # passages with p >= 0.9 on a wrong leg past clearance + allowance
+    unresolved_on_right: float = 0.0   # share of samples on the true path with p < 0.9 (after 10 s)
+    reacquire_s: float = math.nan      # after the outage: until valid, on the true path, within 10 m for 5 s
+    max_speed_err_mps: float = math.nan   # largest published |v| error (valid estimates, after 10 s)
+    downgrade_speed_rms_mps: float = math.nan  # on down-grades, outside the outage and the slip
+    start_valid_s: float = math.nan    # first valid estimate within 5 m and 1 m/s of the truth
+    outage_max_err_m: float = math.nan  # largest error of a valid estimate during the outage
+    unscorable: int = 0                # passages whose next switch comes before they can be judged
 
 
-def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0) -> Score:
-    est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m), rule)
+def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0,
+              network: NetworkConfig | None = None) -> Score:
+    est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m), rule, network)
     events = sorted([(t, 0, (lat, lon)) for t, lat, lon in run.gnss]
                     + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu],
                     key=lambda e: (e[0], e[1]))
     i = 0
-    errs, on_true, speed_err = [], [], []
+    errs, on_true, speed_err, prob, valid_ = [], [], [], [], []
     update_us = []
     for k, t in enumerate(run.t):
         t0 = time.perf_counter()
         while i < len(events) and events[i][0] <= t + 1e-9:
             et, kind, val = events[i]
             if kind == 0:
-                est.add_gnss(et, *val)
+                est.add_gnss(et, *val, covariance=run.gnss_cov)
             elif kind == 1:
                 est.add_speed(et, val)
             else:
@@ -56,7 +65,11 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
             errs.append(math.nan)
             on_true.append(False)
             speed_err.append(math.nan)
+            prob.append(0.0)
+            valid_.append(False)
             continue
+        prob.append(e.branch_probability)
+        valid_.append(e.valid)
         tid, s, _ = run.route.place(run.d[k])
         xt, yt, _ = track_map.xy_at(tid, s)
         xe, ye, _ = track_map.xy_at(e.track_id, e.s_m)
@@ -68,11 +81,12 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
     outside = ~((run.t >= run.outage[0]) & (run.t < run.outage[1] + 5.0))
     valid = outside & np.isfinite(errs_a) & (run.t > 10.0)  # after the start has settled
     rms = float(np.sqrt(np.mean(errs_a[valid] ** 2)))
-    wrong, after_clear, after_toe = 0, [], []
+    wrong, believed, after_clear, after_toe = 0, 0, [], []
+    prob_a, valid_a = np.array(prob), np.array(valid_)
     on_true_a = np.array(on_true)
     toes = [p.d_toe for p in run.passages] + [math.inf]
     d_outage = np.interp(run.outage, run.t, run.d)
-    unobservable = in_outage = scored = 0
+    unobservable = in_outage = scored = unscorable = 0
     for n, p in enumerate(run.passages):
         if p.max_separation_m < 5.0:
             unobservable += 1
@@ -83,9 +97,12 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
         if d_outage[0] - 30.0 <= observable_from <= d_outage[1]:
             observable_from = float(d_outage[1])
             in_outage += 1
-        scored += 1
         # samples from the toe for 150 m past that point, or up to the next toe
         end = min(observable_from + 150.0, toes[n + 1])
+        if end < observable_from + allowance_m:
+            unscorable += 1   # the next switch comes before this one can be judged (a long outage)
+            continue
+        scored += 1
         sel = (run.d >= p.d_toe) & (run.d < end)
         idx = np.nonzero(sel)[0]
         if not idx.size:
@@ -99,8 +116,31 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
         after_clear.append(float(max(resolved_at - observable_from, 0.0)))
         if resolved_at > observable_from + allowance_m:
             wrong += 1
+        late = run.d[idx] >= observable_from + allowance_m
+        if np.any(late & ~ok & (prob_a[idx] >= 0.9)):
+            believed += 1
     slip = (run.t >= run.slip[0]) & (run.t < run.slip[1] + 1.0)
     rejected = {k: v for k, v in est.rejected.items()}
+    speed_a = np.array(speed_err)
+    on_path = on_true_a & valid_a & (run.t > 10.0)   # after the start (both directions at a standstill)
+    unresolved = float(np.mean(prob_a[on_path] < 0.9)) if on_path.any() else math.nan
+    good = valid_a & on_true_a & (np.nan_to_num(errs_a, nan=1e9) < 10.0)
+    reacquire = math.nan
+    after = np.nonzero(run.t >= run.outage[1])[0]
+    for j in after:   # the first sample from which 5 s in a row are good
+        window = (run.t >= run.t[j]) & (run.t < run.t[j] + 5.0)
+        if good[window].all():
+            reacquire = float(run.t[j] - run.outage[1])
+            break
+    late = valid_a & (run.t > 10.0)
+    max_v = float(np.nanmax(speed_a[late])) if late.any() else math.nan
+    down = (run.grade < -1e-6) & outside & ~slip & valid_a if run.grade is not None else np.zeros(len(run.t), bool)
+    down_rms = float(np.sqrt(np.nanmean(speed_a[down] ** 2))) if down.any() else math.nan
+    start_ok = valid_a & (np.nan_to_num(errs_a, nan=1e9) < 5.0) & (np.nan_to_num(speed_a, nan=1e9) < 1.0)
+    start_valid = float(run.t[np.argmax(start_ok)]) if start_ok.any() else math.nan
+    during = (run.t >= run.outage[0]) & (run.t < run.outage[1]) & valid_a
+    outage_err = float(np.nanmax(errs_a[during])) if during.any() else math.nan
     return Score(rule, rms, float(np.nanmax(errs_a[valid])), scored, wrong, after_clear,
-                 after_toe, float(np.nanmax(np.array(speed_err)[slip])) if slip.any() else math.nan,
-                 rejected, update_us, unobservable, in_outage)
+                 after_toe, float(np.nanmax(speed_a[slip])) if slip.any() else math.nan,
+                 rejected, update_us, unobservable, in_outage, believed, unresolved, reacquire, max_v,
+                 down_rms, start_valid, outage_err, unscorable)

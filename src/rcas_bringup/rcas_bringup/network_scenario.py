@@ -137,6 +137,25 @@ def merges(track_map: TrackMap, route: Route) -> int:
 
 @dataclass(frozen=True)
 class NetworkRunSpec:
+    """One run. The defaults are the bundled runs' (white 5 m fixes, a 10 s outage, two
+    multipath jumps, a wheel slip); the GNSS stress sweep changes the rest.
+
+    Attributes:
+        gnss_model: 'white' (independent errors of gnss_std_m per axis), 'correlated'
+            (a first-order Gauss-Markov error of gnss_std_m per axis with correlation
+            time gnss_tau_s, plus gnss_white_m of white noise: real receivers), 'rtk'
+            (white, gnss_std_m of a few cm).
+        report_covariance: The fixes carry their covariance (gnss_std_m^2 per axis), as a
+            receiver's NavSatFix does; else the estimator has only its var_s.
+        outage_drift_mps2: During the outage the receiver keeps reporting fixes (as FIX,
+            with its usual covariance) from inertial propagation drifting away from the
+            true position by 1/2 b t^2 along the track and 0.3 of that sideways.
+        tacho, imu: Whether the tachograph and the IMU are there.
+        start_speed_mps: Speed at the start (0: from standstill).
+        grade: Heights imposed on the route (OSM has none): the route climbs and falls at
+            +-grade in alternating 400 m pieces; the accelerometer senses gravity.
+    """
+
     seed: int
     d_from: float = 0.0
     length_m: float = 4500.0
@@ -146,11 +165,20 @@ class NetworkRunSpec:
     tacho_std_mps: float = 0.5
     imu_std_mps2: float = math.sqrt(0.1)
     outage_s: float = 10.0
-    multipath_m: tuple[float, float] = (35.0, 50.0)
+    multipath_m: tuple[float, ...] = (35.0, 50.0)
     multipath_s: float = 1.0
     slip_mps: float = 3.0
     slip_s: float = 2.0
     antenna_offset_m: float = 2.0
+    gnss_model: str = 'white'
+    gnss_tau_s: float = 30.0
+    gnss_white_m: float = 0.5
+    report_covariance: bool = False
+    outage_drift_mps2: float = 0.0
+    tacho: bool = True
+    imu: bool = True
+    start_speed_mps: float = 0.0
+    grade: float = 0.0
 
 
 @dataclass
@@ -171,6 +199,45 @@ class NetworkRun:
     slip: tuple[float, float]
     passages: list[SwitchPassage]
     merges: int
+    gnss_cov: tuple[float, float, float] | None = None   # what every fix reports, if anything
+    grade: np.ndarray | None = None                       # true grade under the tram at 10 Hz
+
+
+def route_heights(track_map: TrackMap, route: Route, grade: float, piece_m: float = 400.0) -> TrackMap:
+    """The map with heights on the route's tracks: +-grade in alternating pieces along the
+    route (the OSM export has no heights), every other track flat."""
+    from rcas_common.track_map import Track
+
+    def height(d: float) -> float:
+        k, r = divmod(d, 2.0 * piece_m)
+        return grade * (piece_m - abs(r - piece_m))   # a triangle wave, 0 at every 800 m
+
+    tracks = {}
+    on_route = {leg.track_id: (leg, s0) for leg, s0 in zip(route.legs, route.starts, strict=True)}
+    for tid, t in track_map.tracks.items():
+        alt = np.zeros(len(t.s))
+        if tid in on_route:
+            leg, s0 = on_route[tid]
+            d = s0 + leg.direction * (t.s - leg.s_from)
+            alt = np.array([height(x) for x in d])
+        tracks[tid] = Track(tid, t.xy, t.s, alt, t.heading)
+    out = TrackMap(tracks, track_map.crs, routes=track_map.routes)
+    out.digest = f'{track_map.digest}+grade{grade}'
+    return out
+
+
+def _correlated_errors(seed: int, n: int, spec: NetworkRunSpec, dt: float = 0.1) -> np.ndarray:
+    """Per-axis Gauss-Markov GNSS errors of every 10 Hz sample plus white noise (their own
+    generator: the white runs keep the random streams of the bundled bags)."""
+    rng = np.random.default_rng(seed + 7919)
+    phi = math.exp(-dt / spec.gnss_tau_s)
+    q = spec.gnss_std_m * math.sqrt(1.0 - phi * phi)
+    out = np.zeros((n, 2))
+    b = rng.normal(0.0, spec.gnss_std_m, 2)
+    for k in range(n):
+        b = phi * b + rng.normal(0.0, q, 2)
+        out[k] = b
+    return out + rng.normal(0.0, spec.gnss_white_m, (n, 2))
 
 
 def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRunSpec) -> NetworkRun:
@@ -178,7 +245,8 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
     route = full_route.cut(spec.d_from, spec.d_from + spec.length_m)
     dt = 0.1
     ts, ds, vs, as_ = [], [], [], []
-    t = v = 0.0
+    t = 0.0
+    v = spec.start_speed_mps
     d = spec.antenna_offset_m + 1.0  # the whole tram on the stretch, antenna included
     phase = rng.uniform(0, 2 * math.pi)
     while d < route.length_m - 5.0:
@@ -197,30 +265,56 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
     outage = (float(rng.uniform(0.3, 0.5) * end), 0.0)
     outage = (outage[0], outage[0] + spec.outage_s)
     multipath = [(float(rng.uniform(0.15, 0.25) * end), spec.multipath_m[0]),
-                 (float(rng.uniform(0.6, 0.7) * end), spec.multipath_m[1])]
+                 (float(rng.uniform(0.6, 0.7) * end), spec.multipath_m[1])] if spec.multipath_m else []
     accelerating = t_arr[a_arr > 0.5 * spec.accel_mps2]
     slip_t = float(accelerating[len(accelerating) // 2]) if accelerating.size else 5.0
+    correlated = _correlated_errors(spec.seed, len(t_arr), spec) if spec.gnss_model == 'correlated' else None
+    cov = (spec.gnss_std_m ** 2 + (spec.gnss_white_m ** 2 if spec.gnss_model == 'correlated' else 0.0),
+           0.0) if spec.report_covariance else None
+    gnss_cov = (cov[0], 0.0, cov[0]) if cov else None
+    grades = np.zeros(len(t_arr))
     gnss, tacho, imu = [], [], []
     for i, tk in enumerate(t_arr):
         tid, s, direction = route.place(d_arr[i] - spec.antenna_offset_m)
         x, y, _ = track_map.xy_at(tid, s)
-        x += rng.normal(0.0, spec.gnss_std_m)
-        y += rng.normal(0.0, spec.gnss_std_m)
+        if correlated is not None:
+            x, y = x + correlated[i, 0], y + correlated[i, 1]
+        else:
+            x += rng.normal(0.0, spec.gnss_std_m)
+            y += rng.normal(0.0, spec.gnss_std_m)
         for t_mp, jump in multipath:
             if t_mp <= tk < t_mp + spec.multipath_s:
                 angle = 2 * math.pi * ((t_mp * 7.3) % 1.0)
                 x += jump * math.cos(angle)
                 y += jump * math.sin(angle)
-        if not (outage[0] <= tk < outage[1]):
+        in_outage = outage[0] <= tk < outage[1]
+        if in_outage and spec.outage_drift_mps2 > 0.0:
+            # the receiver's inertial propagation, reported as a fix: smooth (a few dm of
+            # noise, not metres) and drifting away from the true position
+            tau = tk - outage[0]
+            drift = 0.5 * spec.outage_drift_mps2 * tau * tau
+            x0, y0, _ = track_map.xy_at(tid, s)
+            ux, uy = track_map.tangent_at(tid, s)
+            ux, uy = ux * direction, uy * direction
+            x = x0 + drift * ux - 0.3 * drift * uy + 0.06 * (x - x0)
+            y = y0 + drift * uy + 0.3 * drift * ux + 0.06 * (y - y0)
+            in_outage = False
+        if not in_outage:
             lat, lon = track_map.to_latlon(x, y)
             gnss.append((float(tk), lat, lon))
-        imu.append((float(tk), float(a_arr[i] + rng.normal(0.0, spec.imu_std_mps2))))
-        if i % 5 == 0:
+        ftid, fs, fdir = route.place(d_arr[i])
+        g = track_map.grade_at(ftid, fs, fdir) or 0.0
+        grades[i] = g
+        if spec.imu:
+            sensed = a_arr[i] + 9.80665 * g / math.sqrt(1.0 + g * g)   # REP 145: gravity included
+            imu.append((float(tk), float(sensed + rng.normal(0.0, spec.imu_std_mps2))))
+        if spec.tacho and i % 5 == 0:
             extra = spec.slip_mps if slip_t <= tk < slip_t + spec.slip_s else 0.0
             reading = 0.0 if v_arr[i] == 0.0 else max(0.0, v_arr[i] + extra + rng.normal(0.0, spec.tacho_std_mps))
             tacho.append((float(tk), float(reading)))
     return NetworkRun(spec, route, t_arr, d_arr, v_arr, a_arr, gnss, tacho, imu, outage, multipath,
-                      (slip_t, slip_t + spec.slip_s), switch_passages(track_map, route), merges(track_map, route))
+                      (slip_t, slip_t + spec.slip_s), switch_passages(track_map, route), merges(track_map, route),
+                      gnss_cov, grades)
 
 
 def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_unix_s: float = 1_591_000_000.0,

@@ -66,6 +66,8 @@ class Projection:
     s_m: float
     lateral_m: float  # signed: positive left of the direction of increasing s
     distance_m: float  # unsigned distance from the point to the track
+    ux: float = 1.0    # unit direction of increasing s at the foot (map CRS)
+    uy: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -436,11 +438,13 @@ class TrackMap:
 
     def _projection(self, i: int, u: float, dist2: float, cross: float) -> Projection:
         dist = math.sqrt(dist2)
+        seg = math.sqrt(self._len2[i])
         return Projection(
             track_id=self._ids[int(self._owner[i])],
-            s_m=float(self._s0[i] + u * math.sqrt(self._len2[i])),
+            s_m=float(self._s0[i] + u * seg),
             lateral_m=math.copysign(dist, cross) if dist > 0.0 else 0.0,
             distance_m=dist,
+            ux=float(self._d[i, 0] / seg), uy=float(self._d[i, 1] / seg),
         )
 
     def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:

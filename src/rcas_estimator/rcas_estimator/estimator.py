@@ -126,7 +126,7 @@ class Estimate:
     direction: int
     valid: bool
     status: str
-    branch_probability: float = 1.0  # share of the best hypothesis (1: no competing branch)
+    branch_probability: float = 1.0  # share of the hypotheses at the best one's place (1: no competing track)
     hypotheses: int = 1
 
     @property

@@ -149,3 +149,56 @@ def update_scalar(state: FilterState, index: int, z: float, var: float) -> Filte
 def step(state: FilterState, t: float, z: Measurement, config: FilterConfig) -> FilterState:
     """One filter step: predict to t, then update with what was measured at t."""
     return update(predict(state, t, config), z, config)
+
+
+# -- the filter with a GNSS bias state (network estimator) -------------------------------
+#
+# x = [s, v, a, b]: b is the slowly varying error of the GNSS fixes along the track
+# (first-order Gauss-Markov, correlation time tau_b, stationary variance var_b). A fix
+# measures s + b, the tachograph v, the IMU a. With var_b = 0 this is the filter above;
+# with a receiver whose error stays for tens of seconds (or an inertial position
+# drifting in a tunnel) the slow part of the fixes goes into b and s follows the wheels.
+
+B = 3
+
+
+def with_bias(state: FilterState, var_b: float) -> FilterState:
+    """The state extended by b = 0 of variance var_b (uncorrelated with s, v, a)."""
+    x = np.append(state.x[:3], 0.0)
+    P = np.zeros((4, 4))
+    P[:3, :3] = state.P[:3, :3]
+    P[B, B] = var_b
+    return FilterState(state.t, x, P)
+
+
+def predict_biased(state: FilterState, t: float, config: FilterConfig, tau_b: float, var_b: float) -> FilterState:
+    """Propagate [s, v, a, b] to t: the constant-acceleration model and b decaying to 0."""
+    dt = t - state.t
+    if dt < 0.0:
+        raise ValueError(f'cannot predict backwards: {state.t} -> {t}')
+    if dt == 0.0:
+        return state
+    phi = float(np.exp(-dt / tau_b))
+    F = np.zeros((4, 4))
+    F[:3, :3] = transition(dt)
+    F[B, B] = phi
+    Q = np.zeros((4, 4))
+    Q[:3, :3] = process_noise(dt, config.q)
+    Q[B, B] = var_b * (1.0 - phi * phi)
+    return FilterState(t, F @ state.x, F @ state.P @ F.T + Q)
+
+
+def fix_innovation(state: FilterState, z: float, var_white: float) -> tuple[float, float]:
+    """A fix of s + b: innovation and its variance."""
+    P = state.P
+    return z - (state.x[S] + state.x[B]), P[S, S] + 2.0 * P[S, B] + P[B, B] + var_white
+
+
+def update_fix(state: FilterState, z: float, var_white: float) -> FilterState:
+    """The update with a fix of s + b whose independent (white) part has var_white."""
+    P = state.P
+    ph = P[:, S] + P[:, B]
+    y, S_ = fix_innovation(state, z, var_white)
+    K = ph / S_
+    P = P - np.outer(K, ph)
+    return FilterState(state.t, state.x + K * y, 0.5 * (P + P.T))

@@ -23,7 +23,7 @@ diverged filter).
 GNSS errors are not white: a receiver's error stays much the same for tens of
 seconds. So the cross-track offset of the fixes from each hypothesis' track
 is judged against a slowly varying bias (first-order Gauss-Markov,
-``lateral_tau_s``, carrying ``correlated_share`` of the fix variance plus the
+``gnss_tau_s``, carrying ``correlated_share`` of the fix variance plus the
 map's own error), not as independent evidence per fix: a constant offset says
 nothing about which leg is right; an offset that changes as the legs diverge
 does. A fix reports its own covariance (RTK: centimetres), so good fixes
@@ -113,9 +113,10 @@ class NetworkConfig:
     paper_reset_fixes: int = 5       # paper rule: fixes closer to another branch before a reset
     relocalise_after: int = 5        # fixes that fit no hypothesis, in a row and consistent, ...
     relocalise_after_s: float = 2.0  # ... over this long, before starting again from GNSS
-    lateral_tau_s: float = 30.0      # correlation time of the GNSS cross-track error
+    gnss_tau_s: float = 30.0         # correlation time of the GNSS error (cross- and along-track)
     correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias ...
     learn_correlation: bool = True   # ... learned from the fixes' autocorrelation (False: the prior only)
+    along_track_bias: bool = True    # the filter carries that slow error along the track as a state
     map_std_m: float = 0.3           # the map centreline's own (slowly varying) error
     reexamine_after_s: float = 3.0   # a sensor gated out this long in a row (self-consistent) widens P
     birth_every: int = 10            # steps between looks for nearby tracks no hypothesis is on
@@ -173,10 +174,16 @@ class NetworkEstimator(TrackEstimator):
         if not self.hyps:
             if GNSS not in values:
                 return 0
-            self._initialise(t, values[GNSS])
+            if self._started and self._tacho_speed(t) is not None:
+                # dead reckoning ended: start again only from fixes that move with the wheels
+                # (not from the inertial drift that a tunnel's receiver may still report)
+                self._unfitting(t, values[GNSS])
+            else:
+                self._initialise(t, values[GNSS])
             return 1
+        tau_b, var_b = self.net.gnss_tau_s, self._bias_var()
         for h in self.hyps:
-            h.state = kalman.predict(h.state, t, cfg)
+            h.state = kalman.predict_biased(h.state, t, cfg, tau_b, var_b)
         self._extend_paths()
         if SPEED in values:
             self._scalar_update(t, kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
@@ -187,6 +194,7 @@ class NetworkEstimator(TrackEstimator):
         if not self.hyps:
             return 1  # relocalisation found no track near the fixes
         for h in self.hyps:
+            h.log_w += self._bound_evidence(h.state)
             h.state = self._bounded(h.state)
         self._steps += 1
         if self.net.branch_rule != 'paper' and self._steps % self.net.birth_every == 0:
@@ -281,13 +289,27 @@ class NetworkEstimator(TrackEstimator):
                 P = state.P.copy()
                 P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], var_fix) if fix.cov is None else var_fix
                 P[kalman.V, kalman.V] = var_v
-                self.hyps.append(Hypothesis([leg], FilterState(t, state.x, P)))
+                self.hyps.append(Hypothesis([leg], kalman.with_bias(FilterState(t, state.x, P), self._bias_var())))
         self._last_fix_t = t
         self.lost_reason = ''
         self._unfit = []
+        # what the fixes' errors were like before (an inertial drift, say) says nothing now
+        self._corr_sums, self._corr_prev = (0.0, 0.0, 0.0, 0.0), None
         self._normalise()
 
     _started = False
+
+    def _bound_evidence(self, st: FilterState) -> float:
+        """log P(the speed is within a tram's bounds | this hypothesis' filter): a
+        hypothesis whose filter wants to run backwards faster than a tram reverses is
+        driving the wrong way (without a tachograph only this tells the directions apart)."""
+        sd = math.sqrt(max(st.P[kalman.V, kalman.V], 1e-9))
+        lo = -self.config.speed_margin_mps
+        hi = self.config.max_speed_mps + self.config.speed_margin_mps
+        z = min(st.v - lo, hi - st.v) / sd
+        if z >= 0.0:
+            return 0.0
+        return max(math.log(max(0.5 * math.erfc(-z / math.sqrt(2.0)), 1e-300)), -50.0)
 
     def _tacho_speed(self, t: float) -> float | None:
         """The mean tachograph reading of the last 2 s, or None without one."""
@@ -300,14 +322,9 @@ class NetworkEstimator(TrackEstimator):
         their track positions over time; None when they do not show a clear motion."""
         if len(fixes) < 3 or fixes[-1][0] - fixes[0][0] < 1.0:
             return None
-        ts = np.array([f[0] for f in fixes])
-        ss = np.array([self.map.project_on(track_id, f[1].x, f[1].y).s_m for f in fixes])
-        tc = ts - ts.mean()
-        slope = float(tc @ (ss - ss.mean()) / (tc @ tc))
-        resid = ss - ss.mean() - slope * tc
         # The slope's standard error: from the scatter, never below what the fixes'
         # own variance allows (a run of fixes may scatter less than they claim).
-        se = math.sqrt(max(float(resid @ resid) / max(len(ss) - 2, 1), 0.25 * var_fix) / float(tc @ tc))
+        slope, se = self._track_slope(track_id, fixes, 0.25 * var_fix)
         if abs(slope) < max(0.5, 3.0 * se):
             return None
         return (1 if slope > 0.0 else -1), min(abs(slope), self.config.max_speed_mps)
@@ -383,14 +400,19 @@ class NetworkEstimator(TrackEstimator):
 
     def _gnss_update(self, t: float, fix: Fix) -> None:
         self._last_xy = (fix.x, fix.y)
+        self._last_fix_var = 0.5 * (fix.variance_along(1.0, 0.0, self.config.filter.var_s)
+                                    + fix.variance_along(0.0, 1.0, self.config.filter.var_s))
         cfg = self.config.filter
         floor = self.config.min_fix_std_m ** 2
         top = max(self.hyps, key=lambda h: h.log_w)
         top_rejected = False
         taken = False
+        top_hit = None
         eps = self.net.outlier_share
         for h in self.hyps:
             hit = self._project_on_path(h.legs, h.state.s, fix.x, fix.y)
+            if h is top:
+                top_hit = hit
             if hit is None:
                 # far from anywhere on its path (a run-away state): a miss like any other
                 h.log_w += math.log(eps * 1e-3)
@@ -399,11 +421,11 @@ class NetworkEstimator(TrackEstimator):
                 continue
             d_meas, proj, leg = hit
             d_meas += self.config.antenna_offset_m
-            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
+            ux, uy = proj.ux, proj.uy
             var_along = max(fix.variance_along(ux, uy, cfg.var_s), floor)
             var_cross = max(fix.variance_along(-uy, ux, cfg.var_s), floor)
-            innov = d_meas - h.state.s
-            S = h.state.P[0, 0] + var_along
+            var_white = max((1.0 - self._share) * var_along, floor)
+            innov, S = kalman.fix_innovation(h.state, d_meas, var_white)
             # Is the fix on this path at all (the gate), and how likely is its offset
             # given the slowly varying error of the fixes so far (the weight)?
             chi2_gate = innov * innov / S + proj.distance_m ** 2 / (var_cross + self.net.map_std_m ** 2)
@@ -419,13 +441,13 @@ class NetworkEstimator(TrackEstimator):
                 continue
             h.gnss_misses = 0
             taken = True
-            h.state = kalman.update_scalar(h.state, kalman.S, d_meas, var_along)
+            h.state = kalman.update_fix(h.state, d_meas, var_white)
             if self.net.branch_rule == 'paper':
                 self._paper_check(h, fix.x, fix.y, proj.distance_m)
         if taken:
             self._last_fix_t = t
             self._unfit = []
-            self._learn_correlation(t, top, fix)
+            self._learn_correlation(t, top_hit)
         else:
             self._unfitting(t, fix)
         if top_rejected:
@@ -445,7 +467,7 @@ class NetworkEstimator(TrackEstimator):
         if h.bias_var < 0.0:
             b, Pb = 0.0, corr
         else:
-            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.lateral_tau_s)
+            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.gnss_tau_s)
             b, Pb = phi * h.bias, phi * phi * h.bias_var + (1.0 - phi * phi) * corr
             # held within what the bias model now allows: once the fixes have shown
             # themselves white, an offset absorbed at the start is no longer excused
@@ -475,11 +497,20 @@ class NetworkEstimator(TrackEstimator):
         n_prior = 10.0
         return (n_prior * prior + n * rho) / (n_prior + n)
 
+    def _bias_var(self) -> float:
+        """Stationary variance of the fixes' slow error along the track: the learned share of
+        a typical fix's variance (the last one's, else var_s) plus the map's own error."""
+        if not self.net.along_track_bias:
+            return 0.0
+        var = self._last_fix_var if self._last_fix_var is not None else self.config.filter.var_s
+        return self._share * var + self.net.map_std_m ** 2
+
+    _last_fix_var: float | None = None
     _corr_sums = (0.0, 0.0, 0.0, 0.0)
     _corr_prev: tuple[float, float] | None = None
 
-    def _learn_correlation(self, t: float, top: Hypothesis, fix: Fix) -> None:
-        hit = self._project_on_path(top.legs, top.state.s, fix.x, fix.y)
+    def _learn_correlation(self, t: float, hit: tuple[float, Projection, PathLeg] | None) -> None:
+        """Accumulate the lag-1 statistics of the best hypothesis' cross-track offsets."""
         if hit is None:
             return
         offset = hit[1].lateral_m * hit[2].direction
@@ -492,6 +523,33 @@ class NetworkEstimator(TrackEstimator):
         self._corr_sums = (keep * n + 1.0, keep * sx + 0.5 * (offset + prev[1]),
                            keep * sxx + 0.5 * (offset * offset + prev[1] * prev[1]),
                            keep * sxy + offset * prev[1])
+
+    def _track_slope(self, track_id: str, fixes: list[tuple[float, Fix]],
+                     min_scatter_var: float = 0.0) -> tuple[float, float]:
+        """Speed along a track of a run of fixes, from a straight-line fit of their track
+        positions over time, and its standard error (from the fit's scatter, at least
+        min_scatter_var per fix)."""
+        ts = np.array([t for t, _ in fixes])
+        ss = np.array([self.map.project_on(track_id, f.x, f.y).s_m for _, f in fixes])
+        tc = ts - ts.mean()
+        slope = float(tc @ (ss - ss.mean()) / (tc @ tc))
+        resid = ss - ss.mean() - slope * tc
+        scatter = max(float(resid @ resid) / max(len(ss) - 2, 1), min_scatter_var)
+        return slope, math.sqrt(scatter / float(tc @ tc))
+
+    def _moves_like_the_wheels(self, t: float, fix: Fix) -> bool:
+        """Do the unfit fixes move along their track at the tachograph's speed? An inertial
+        position that a receiver reports as a fix in a tunnel drifts smoothly away (its speed
+        error grows by about 0.01 m/s every second); real fixes scatter, or move with the
+        tram. The slope of a straight-line fit is compared with the wheels within three of
+        its standard errors (from the fit's own scatter) and 0.5 m/s."""
+        tacho = self._tacho_speed(t)
+        if tacho is None:
+            return True   # nothing to compare with
+        slope, se = self._track_slope(self.map.project_xy(fix.x, fix.y).track_id, self._unfit)
+        n_tacho = max(sum(1 for ts_, _ in self._speeds if ts_ > t - 2.0), 1)
+        tolerance = max(0.5, 3.0 * se + 3.0 * math.sqrt(self.config.filter.var_v / n_tacho))
+        return abs(abs(slope) - tacho) <= tolerance
 
     def _unfitting(self, t: float, fix: Fix) -> None:
         """A fix no hypothesis took. A run of them that agree with each other (and with
@@ -507,21 +565,15 @@ class NetworkEstimator(TrackEstimator):
             if math.hypot(fix.x - prev.x, fix.y - prev.y) > reach:
                 self._unfit = []  # a jump: the run starts again here
         self._unfit.append((t, fix))
-        if len(self._unfit) < self.net.relocalise_after or t - self._unfit[0][0] < self.net.relocalise_after_s:
+        # with no estimate left (dead reckoning ended) there is nothing to protect from a
+        # multipath jump: a second of fixes that move with the wheels is enough
+        wait_s = self.net.relocalise_after_s if self.hyps else 0.5 * self.net.relocalise_after_s
+        if len(self._unfit) < self.net.relocalise_after or t - self._unfit[0][0] < wait_s:
             return
-        tacho = self._tacho_speed(t)
-        if tacho is not None:
-            proj = self.map.project_xy(fix.x, fix.y)
-            ss = [self.map.project_on(proj.track_id, f.x, f.y).s_m for _, f in self._unfit]
-            ts = [tt for tt, _ in self._unfit]
-            speed = abs(ss[-1] - ss[0]) / (ts[-1] - ts[0])
-            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
-            var = fix.variance_along(ux, uy, self.config.filter.var_s)
-            # fixes that move unlike the wheels (an inertial drift reported as a fix)
-            if abs(speed - tacho) > max(1.5, 3.0 * math.sqrt(2.0 * var) / (ts[-1] - ts[0])):
-                self.rejected['gnss: unfit fixes move unlike the tachograph (not relocalised)'] += 1
-                self._unfit = self._unfit[1:]
-                return
+        if not self._moves_like_the_wheels(t, fix):
+            self.rejected['gnss: unfit fixes move unlike the tachograph (not relocalised)'] += 1
+            self._unfit = self._unfit[1:]
+            return
         self.counters['relocalisations'] += 1
         run, self._unfit = self._unfit, []
         self._initialise(t, fix, run[:-1])
@@ -539,7 +591,8 @@ class NetworkEstimator(TrackEstimator):
                 h.alternatives = [a for j, a in enumerate(h.alternatives) if j != k] + [old[-len(alt):]]
                 h.closer_count = {}
                 # "the KF is reset": P back to P0, s from the fix, speed kept
-                h.state = kalman.initial_state(h.state.t, d_meas, h.state.v, h.state.a, self.config.filter)
+                h.state = kalman.with_bias(kalman.initial_state(h.state.t, d_meas, h.state.v, h.state.a,
+                                                                self.config.filter), self._bias_var())
                 self.counters['branch resets (paper rule)'] += 1
                 return
 
@@ -603,18 +656,27 @@ class NetworkEstimator(TrackEstimator):
 
     # -- output ------------------------------------------------------------------
 
-    @property
-    def branch_probability(self) -> float:
-        return math.exp(max(h.log_w for h in self.hyps)) if self.hyps else 0.0
+    def place_probability(self, track_id: str, s_m: float, direction: int, within_m: float = 5.0) -> float:
+        """The weight of every hypothesis that puts the tram where the best one does (same
+        track and direction, s within a few metres): before a facing switch the legs'
+        hypotheses share the approach track, and the tram's place is not in doubt there."""
+        total = 0.0
+        for h in self.hyps:
+            tid, s, d = h.place(h.state.s)
+            if tid == track_id and d == direction and abs(s - s_m) < within_m:
+                total += math.exp(h.log_w)
+        return min(total, 1.0)
 
     def estimate(self, t: float) -> Estimate | None:
         if not self.hyps:
             return None
         h = max(self.hyps, key=lambda h: h.log_w)
-        st = kalman.predict(h.state, max(t, h.state.t), self.config.filter)
+        st = kalman.predict_biased(h.state, max(t, h.state.t), self.config.filter, self.net.gnss_tau_s,
+                                   self._bias_var())
+        st = FilterState(st.t, st.x[:3], st.P[:3, :3])   # the published [s, v, a]
         track_id, s, direction = h.place(st.s)
         self.track_id = track_id
-        share = self.branch_probability
+        share = self.place_probability(track_id, s, direction)
         notes = [f'{len(self.hyps)} hypotheses, best {share:.2f}'] if share < self.net.resolved_share else []
         return self._estimate(st, track_id, s, direction, notes=notes, branch_probability=share,
                               hypotheses=len(self.hyps))

@@ -204,11 +204,13 @@ def test_relocalisation_takes_its_direction_from_the_motion(net):
     # driving the way the fixes move, never with its diverged signed speed (issue 10.2).
     est, _ = drive(net, 'straight', seed=3, seconds=20.0)
     top = max(est.hyps, key=lambda h: h.log_w)
-    top.state = kalman.FilterState(top.state.t, np.array([top.state.s - 150.0, -30.0, 0.0]), top.state.P)
+    est.hyps = [top]   # the only hypothesis left, and it diverges
+    top.state = kalman.FilterState(top.state.t, np.array([top.state.s - 150.0, -30.0, 0.0, 0.0]), top.state.P)
     rng = np.random.default_rng(9)
     for k in range(200, 300):
         t = k * 0.1
-        x, y, _ = net.xy_at('straight', 60.0 + SPEED * t - 300.0)
+        d = 60.0 + SPEED * t
+        x, y, _ = net.xy_at('approach', d) if d < 300.0 else net.xy_at('straight', d - 300.0)
         est.add_gnss(t, *net.to_latlon(x + rng.normal(0, 2.0), y + rng.normal(0, 2.0)))
         est.add_speed(t, SPEED)
         est.process(t)
