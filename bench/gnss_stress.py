@@ -69,6 +69,7 @@ def main() -> int:
     parser.add_argument('--runs', type=int, default=12)
     parser.add_argument('--length', type=float, default=3000.0)
     parser.add_argument('--quick', action='store_true', help='fewer conditions')
+    parser.add_argument('--only', default='', help='only the conditions whose name contains this')
     ns = parser.parse_args()
     if not ostrava_map_path().exists():
         print(f'the Ostrava map is not at {ostrava_map_path()}', file=sys.stderr)
@@ -81,6 +82,8 @@ def main() -> int:
           '| max abs v error [m/s] | down-grade v RMS [m/s] | update median [us] |')
     print('|---|---|---|---|---|---|---|---|')
     for name, fields, network in conditions(ns.quick):
+        if ns.only not in name:
+            continue
         rng = np.random.default_rng(2026)
         passages = wrong = believed = 0
         unresolved, reacq, vmax, down, us = [], [], [], [], []

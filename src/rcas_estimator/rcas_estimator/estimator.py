@@ -151,6 +151,7 @@ class TrackEstimator:
         self._last_gnss_t = -math.inf
         self._latest_speed: float | None = None
         self.counters: dict[str, int] = {}
+        self._grades: dict[tuple[str, int, int], float | None] = {}
 
     # -- input -------------------------------------------------------------------
 
@@ -242,7 +243,7 @@ class TrackEstimator:
         if self.config.imu_gravity_compensated:
             return accel
         if pitch_sin is None:
-            grade = self.map.grade_at(track_id, s_m, direction) if track_id else None
+            grade = self._grade(track_id, s_m, direction) if track_id else None
             if grade is None:
                 self.gravity_from = 'none (flat map, no orientation)'
                 return accel
@@ -253,6 +254,15 @@ class TrackEstimator:
         return accel - GRAVITY_MPS2 * pitch_sin
 
     gravity_from = 'none yet'
+
+    def _grade(self, track_id: str, s_m: float, direction: int) -> float | None:
+        """The map's grade, looked up once per metre of track (every hypothesis asks at 10 Hz)."""
+        key = (track_id, int(s_m), direction)
+        if key not in self._grades:
+            if len(self._grades) > 4096:
+                self._grades.clear()
+            self._grades[key] = self.map.grade_at(track_id, s_m, direction)
+        return self._grades[key]
 
     def _check_stamp(self, sensor: str, t: float) -> str | None:
         if not math.isfinite(t):
