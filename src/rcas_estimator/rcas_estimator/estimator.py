@@ -46,6 +46,16 @@ class Fix(NamedTuple):
         return ux * ux * ee + 2.0 * ux * uy * en + uy * uy * nn
 
 
+def widened(st: FilterState, x: np.ndarray) -> np.ndarray:
+    """P of a state moved from st.x to x by a bound: each component's variance grows by the
+    square of its move, so the filter does not claim to know a value it was just forced to
+    (a tachograph that disagrees would otherwise stay gated out)."""
+    P = st.P.copy()
+    d = x - st.x
+    P[np.diag_indices(len(d))] += d * d
+    return P
+
+
 class EstimatorError(ValueError):
     """Invalid estimator configuration."""
 
@@ -368,7 +378,7 @@ class TrackEstimator:
         x = st.x.copy()
         x[kalman.V] = min(max(x[kalman.V], v_lo), v_hi)
         x[kalman.A] = min(max(x[kalman.A], -a_hi), a_hi)
-        return FilterState(st.t, x, st.P)
+        return FilterState(st.t, x, widened(st, x))
 
     # -- output ------------------------------------------------------------------
 

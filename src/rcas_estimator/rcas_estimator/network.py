@@ -47,7 +47,7 @@ import numpy as np
 from rcas_common.track_map import Projection, TrackMap
 from rcas_estimator import kalman
 from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix,
-                                      TrackEstimator, unknown_track_message)
+                                      TrackEstimator, unknown_track_message, widened)
 from rcas_estimator.kalman import FilterConfig, FilterState
 
 CHI2_1DOF = 10.83  # p = 0.001
@@ -343,10 +343,13 @@ class NetworkEstimator(TrackEstimator):
                 nexts = self.map.successors(last.track_id, last.direction)
                 if not nexts:
                     if g.state.s > last.d_end:
-                        # a dead end (buffer stop): the tram cannot be beyond it
+                        # a dead end (buffer stop): the tram cannot be beyond it, and a
+                        # hypothesis that puts it there is weighed by how far
+                        z = (last.d_end - g.state.s) / math.sqrt(max(g.state.P[kalman.S, kalman.S], 1e-9))
+                        g.log_w += max(math.log(max(0.5 * math.erfc(-z / math.sqrt(2.0)), 1e-300)), -50.0)
                         x = g.state.x.copy()
                         x[kalman.S], x[kalman.V], x[kalman.A] = last.d_end, min(x[kalman.V], 0.0), min(x[kalman.A], 0.0)
-                        g.state = FilterState(g.state.t, x, g.state.P)
+                        g.state = FilterState(g.state.t, x, widened(g.state, x))
                         self.counters['state bounded (end of track)'] = (
                             self.counters.get('state bounded (end of track)', 0) + 1)
                     grown.append(g)  # the path stops here

@@ -170,7 +170,9 @@ def test_run_away_estimate_is_bounded_and_reacquired_from_gnss(depot):
     back = next(t for t, e in log if t >= 60.0 and e and e.valid and abs(e.s_m - 500.0) < 5.0)
     assert back - 60.0 < 5.0
     assert est.counters['relocalisations'] >= 1
-    assert all(abs(e.s_m - 500.0) < 6.0 and abs(e.speed_mps) < 1.0 for t, e in log if t > back + 2.0)
+    # GNSS only after the restart (sigma_v 15 m/s at first): settles within seconds
+    assert all(abs(e.s_m - 500.0) < 6.0 and abs(e.speed_mps) < 1.5 for t, e in log if t > back + 2.0)
+    assert all(abs(e.speed_mps) < 0.5 for t, e in log if t > back + 8.0)
 
 
 def test_dead_reckoning_ends_then_starts_again_from_gnss(depot):
