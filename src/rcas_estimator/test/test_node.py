@@ -86,3 +86,53 @@ def test_bad_input_counted_and_node_keeps_publishing():
         assert values['rejected speed: negative speed'] == '1'
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_receiver_covariance_and_imu_orientation_reach_the_filter(tmp_path):
+    # issue 10.5/10.7 through the node: an RTK fix's own covariance (2 cm) sets the state's
+    # position uncertainty; an IMU message with orientation has its gravity removed by its pitch
+    from geometry_msgs.msg import Quaternion
+    from sensor_msgs.msg import Imu
+
+    depot = TrackMap.from_geojson_file(default_map_path())
+    p = depot.point_at('depot_1', 300.0)
+    with ros_context() as ctx:
+        node = EstimatorNode(context=ctx, namespace='/t_rtk',
+                             parameter_overrides=[Parameter('track_id', value='depot_1')])
+        probe = Node('probe', context=ctx)
+        states, diags = [], []
+        probe.create_subscription(TramState, '/t_rtk/state', states.append, ros.STATE_QOS)
+        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        gnss = probe.create_publisher(NavSatFix, '/t_rtk/gnss/fix', 10)
+        imu = probe.create_publisher(Imu, '/t_rtk/imu/data', 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: gnss.get_subscription_count() > 0 and states)
+        t0 = node.get_clock().now().nanoseconds * 1e-9
+        tacho = probe.create_publisher(TwistStamped, '/t_rtk/tacho/twist', 10)
+        for k in range(20):
+            if k % 5 == 0:
+                tacho.publish(speed(t0 + 0.1 * k, 0.0))
+            m = fix(t0 + 0.1 * k, p.latitude_deg, p.longitude_deg, NavSatStatus.STATUS_GBAS_FIX)
+            m.position_covariance = [4e-4, 0.0, 0.0, 0.0, 4e-4, 0.0, 0.0, 0.0, 1e-3]
+            m.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
+            gnss.publish(m)
+            # standing on a 4 % rise, nose up: the accelerometer reads g sin(pitch) = 0.39 m/s^2
+            q = Imu()
+            q.header.stamp = ros.to_stamp(t0 + 0.1 * k)
+            half = 0.5 * math.atan(0.04)
+            q.orientation = Quaternion(x=0.0, y=-math.sin(half), z=0.0, w=math.cos(half))  # nose up
+            q.linear_acceleration.x = 9.80665 * math.sin(math.atan(0.04))
+            imu.publish(q)
+            # sensor QoS keeps 5: let each sample in before the next
+            assert spin_until(ex, lambda k=k: node.core.accepted['accel'] > k and node.core.accepted['gnss'] > k)
+        n = len(states)
+        assert spin_until(ex, lambda: len(states) >= n + 2 and states[-1].valid)
+        s = states[-1]
+        # RTK: s known to the map's own error (map_std_m 0.3 m), not to var_s = 25 m^2
+        assert math.sqrt(s.covariance[0]) < 0.35
+        assert abs(s.acceleration_mps2) < 0.05            # standing: the 0.39 m/s^2 was gravity
+        assert node.core.gravity_from == 'IMU orientation'
+        node.destroy_node()
+        probe.destroy_node()
