@@ -33,21 +33,27 @@ def speed(t, v):
     return m
 
 
+def wired(ctx, ns: str, *overrides: Parameter):
+    """The estimator in namespace ns and a probe that records its states and /diagnostics:
+    (node, probe, states, diags, executor)."""
+    node = EstimatorNode(context=ctx, namespace=ns, parameter_overrides=list(overrides))
+    probe = Node('probe', context=ctx)
+    states, diags = [], []
+    probe.create_subscription(TramState, f'{ns}/state', states.append, ros.STATE_QOS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(probe)
+    return node, probe, states, diags, ex
+
+
 def test_bad_input_counted_and_node_keeps_publishing():
     depot = TrackMap.from_geojson_file(default_map_path())
     p = depot.point_at('depot_1', 200.0)
     with ros_context() as ctx:
-        node = EstimatorNode(context=ctx, namespace='/t_est',
-                             parameter_overrides=[Parameter('station_id', value=7)])
-        probe = Node('probe', context=ctx)
-        states, diags = [], []
-        probe.create_subscription(TramState, '/t_est/state', states.append, ros.STATE_QOS)
-        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        node, probe, states, diags, ex = wired(ctx, '/t_est', Parameter('station_id', value=7))
         gnss = probe.create_publisher(NavSatFix, '/t_est/gnss/fix', 10)
         tacho = probe.create_publisher(TwistStamped, '/t_est/tacho/twist', 10)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
         assert spin_until(ex, lambda: gnss.get_subscription_count() > 0 and states)
         assert not states[-1].valid and states[-1].status == 'no GNSS fix yet'
         t0 = node.get_clock().now().nanoseconds * 1e-9
@@ -88,7 +94,7 @@ def test_bad_input_counted_and_node_keeps_publishing():
         probe.destroy_node()
 
 
-def test_receiver_covariance_and_imu_orientation_reach_the_filter(tmp_path):
+def test_receiver_covariance_and_imu_orientation_reach_the_filter():
     # issue 10.5/10.7 through the node: an RTK fix's own covariance (2 cm) sets the state's
     # position uncertainty; an IMU message with orientation has its gravity removed by its pitch
     from geometry_msgs.msg import Quaternion
@@ -97,17 +103,9 @@ def test_receiver_covariance_and_imu_orientation_reach_the_filter(tmp_path):
     depot = TrackMap.from_geojson_file(default_map_path())
     p = depot.point_at('depot_1', 300.0)
     with ros_context() as ctx:
-        node = EstimatorNode(context=ctx, namespace='/t_rtk',
-                             parameter_overrides=[Parameter('track_id', value='depot_1')])
-        probe = Node('probe', context=ctx)
-        states, diags = [], []
-        probe.create_subscription(TramState, '/t_rtk/state', states.append, ros.STATE_QOS)
-        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        node, probe, states, _, ex = wired(ctx, '/t_rtk', Parameter('track_id', value='depot_1'))
         gnss = probe.create_publisher(NavSatFix, '/t_rtk/gnss/fix', 10)
         imu = probe.create_publisher(Imu, '/t_rtk/imu/data', 10)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
         assert spin_until(ex, lambda: gnss.get_subscription_count() > 0 and states)
         t0 = node.get_clock().now().nanoseconds * 1e-9
         tacho = probe.create_publisher(TwistStamped, '/t_rtk/tacho/twist', 10)
