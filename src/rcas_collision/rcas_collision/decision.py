@@ -131,6 +131,7 @@ class Decision:
     lookahead_distance_m: float = math.nan
     margin_m: float = math.nan
     time_to_collision_s: float = math.inf
+    others: tuple[Decision, ...] = ()   # the same terms for every tram judged this tick (worst first)
 
 
 @dataclass(frozen=True)
@@ -369,21 +370,23 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         sep = min_separation(p, my_t, my_s, config, own.length_m) - lookahead - widen
         return sep, closing, lookahead, widen
 
-    worst, (worst_sep, closing, lookahead, widen) = min(((p, judged(p)) for p in placed),
-                                                        key=lambda x: x[1][0])
-    terms['safety_margin_m'] = config.safety_margin_m + widen
-    margin = worst_sep - config.safety_margin_m
-    if margin <= 0.0:
-        level = LEVEL_WARNING
-    elif margin <= v * config.caution_time_s:
-        level = LEVEL_CAUTION
-    else:
-        level = LEVEL_NONE
-    ttc = worst.gap_m / closing if closing > 0.0 else math.inf
-    status = f'stale CAM: widened {worst.widened_m:.0f} m' if worst.widened_m > 0 else ''
-    return Decision(level, worst.collision_type, True, status, worst.station_id, worst.gap_m,
-                    lookahead_distance_m=lookahead, margin_m=margin,
-                    time_to_collision_s=max(ttc, 0.0), **terms)
+    def decision(p: Placed) -> Decision:
+        sep, closing, lookahead, widen = judged(p)
+        margin = sep - config.safety_margin_m
+        if margin <= 0.0:
+            level = LEVEL_WARNING
+        elif margin <= v * config.caution_time_s:
+            level = LEVEL_CAUTION
+        else:
+            level = LEVEL_NONE
+        ttc = p.gap_m / closing if closing > 0.0 else math.inf
+        status = f'stale CAM: widened {p.widened_m:.0f} m' if p.widened_m > 0 else ''
+        return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
+                        lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
+                        **dict(terms, safety_margin_m=config.safety_margin_m + widen))
+
+    each = sorted((decision(p) for p in placed), key=lambda x: x.margin_m)
+    return replace(each[0], others=tuple(each))
 
 
 class WarningLatch:
@@ -403,16 +406,24 @@ class WarningLatch:
         if not d.judged:
             return d  # degraded is reported as it is, never hidden by a latched level
         if d.level == LEVEL_WARNING:
-            self.since, self.latched = t, d
+            self.since, self.latched = t, replace(d, others=())
             return d
         if self.latched is not None:
+            # The conflict that caused the warning, as judged this tick (another tram may be
+            # the worst now, or none may be on my paths: then its last terms are kept).
+            mine = next((x for x in (d.others or (d,)) if x.other_station_id == self.latched.other_station_id),
+                        None)
             # A tram at rest short of the other is no longer at risk, however close:
             # the warning has done its job.
-            standing = d.speed_mps < 0.1 and math.isfinite(d.margin_m) and d.margin_m > 0.0
+            ref = mine or d
+            standing = d.speed_mps < 0.1 and math.isfinite(ref.margin_m) and ref.margin_m > 0.0
             held = self.since is not None and t - self.since < self.hold_s
-            close = not math.isfinite(d.margin_m) or d.margin_m < self.release_m
-            if not standing and (held or (close and d.other_station_id == self.latched.other_station_id)):
-                return replace(d, level=LEVEL_WARNING, status=(d.status + '; ' if d.status else '')
-                               + 'warning held')
+            close = mine is not None and (not math.isfinite(mine.margin_m) or mine.margin_m < self.release_m)
+            if not standing and (held or close):
+                base = replace(mine, others=()) if mine is not None else self.latched
+                self.latched = base
+                note = 'warning held' if mine is not None else 'warning held (its tram no longer on my paths)'
+                return replace(base, level=LEVEL_WARNING, speed_mps=d.speed_mps, others=d.others,
+                               status=(base.status + '; ' if base.status else '') + note)
             self.latched = None
         return d

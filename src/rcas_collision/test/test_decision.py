@@ -237,3 +237,33 @@ def test_warning_latch_holds_and_releases_with_hysteresis():
     assert latch.apply(3.0, d(LEVEL_NONE, 5.0)).level == LEVEL_NONE         # released
     assert latch.apply(3.1, d(LEVEL_WARNING, -0.1)).level == LEVEL_WARNING
     assert latch.apply(3.2, d(LEVEL_NONE, 1.0, speed=0.0)).level == LEVEL_NONE  # at rest, short of it
+
+
+def test_a_held_warning_keeps_the_conflict_that_caused_it():
+    # issue 11.4: during the hold the message said other station 0, type none, gap NaN
+    from rcas_collision.decision import Decision, WarningLatch
+
+    def d(sid, gap, margin, level=LEVEL_NONE):
+        return Decision(level, TYPE_REAR_END, True, '', sid, gap, speed_mps=8.0, margin_m=margin)
+
+    latch = WarningLatch(hold_s=2.0, release_m=3.0)
+    latch.apply(0.0, d(2, 30.0, -0.5, LEVEL_WARNING))
+    # the next tick another tram is the worst, and mine is still there, judged afresh
+    mine_now, other = d(2, 28.0, 1.0), d(3, 12.0, 0.5, LEVEL_CAUTION)
+    held = latch.apply(0.1, replace(other, others=(other, mine_now)))
+    assert held.level == LEVEL_WARNING and held.other_station_id == 2
+    assert held.gap_m == 28.0 and held.margin_m == 1.0 and held.collision_type == TYPE_REAR_END
+    assert held.status == 'warning held'
+    # then no tram on my paths at all: the last terms of the conflict, said so
+    gone = latch.apply(0.2, Decision(LEVEL_NONE, 0, True, 'no tram on my paths ahead'))
+    assert gone.level == LEVEL_WARNING and gone.other_station_id == 2 and gone.gap_m == 28.0
+    assert 'no longer on my paths' in gone.status
+    assert latch.apply(2.5, Decision(LEVEL_NONE, 0, True, 'no tram on my paths ahead')).level == LEVEL_NONE
+
+
+def test_every_tram_judged_is_in_the_decision(depot):
+    far = other_at(depot, 700.0, sid=3)
+    near = other_at(depot, 560.0, sid=4)
+    d = decide(own(), 29.0, True, [far, near], depot, CFG)
+    assert d.other_station_id == 4 and [x.other_station_id for x in d.others] == [4, 3]
+    assert d.others[0].margin_m == d.margin_m and d.others[1].gap_m == pytest.approx(700.0 - 15.1 - 500.0, abs=0.01)
