@@ -45,6 +45,10 @@ class Fix(NamedTuple):
         ee, en, nn = self.cov
         return ux * ux * ee + 2.0 * ux * uy * en + uy * uy * nn
 
+    def mean_variance(self, default: float) -> float:
+        """The per-axis variance of the fix averaged over east and north (half the trace)."""
+        return default if self.cov is None else 0.5 * (self.cov[0] + self.cov[2])
+
 
 def widened(st: FilterState, x: np.ndarray) -> np.ndarray:
     """P of a state moved from st.x to x by a bound: each component's variance grows by the
@@ -54,6 +58,11 @@ def widened(st: FilterState, x: np.ndarray) -> np.ndarray:
     d = x - st.x
     P[np.diag_indices(len(d))] += d * d
     return P
+
+
+def log_normal_cdf(z: float) -> float:
+    """log P(N(0, 1) <= z), floored at -50 (one hypothesis' evidence never outweighs all)."""
+    return max(math.log(max(0.5 * math.erfc(-z / math.sqrt(2.0)), 1e-300)), -50.0)
 
 
 class EstimatorError(ValueError):
@@ -160,7 +169,7 @@ class TrackEstimator:
         self._last_stamp: dict[str, float] = {}
         self._last_gnss_t = -math.inf
         self._latest_speed: float | None = None
-        self.counters: dict[str, int] = {}
+        self.counters: Counter[str] = Counter()   # events worth a line in /diagnostics
         self._grades: dict[tuple[str, int, int], float | None] = {}
 
     # -- input -------------------------------------------------------------------
@@ -206,8 +215,7 @@ class TrackEstimator:
             return f'fix {proj.distance_m:.0f} m off the track'
         if not self.track_id:
             self.track_id = proj.track_id
-        ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
-        var = max(fix.variance_along(ux, uy, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
+        var = max(fix.variance_along(proj.ux, proj.uy, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
         return proj.s_m + self.config.direction * self.config.antenna_offset_m, var
 
     def add_speed(self, t: float, speed_mps: float) -> str | None:
@@ -318,7 +326,7 @@ class TrackEstimator:
                 self._last_gnss_t = t
             steps += self._step(t, values)
         if self._tracking() and until_t - self._last_fix_t > self.config.max_dead_reckoning_s:
-            self.counters['dead reckoning ended'] = self.counters.get('dead reckoning ended', 0) + 1
+            self.counters['dead reckoning ended'] += 1
             self._lose(f'dead reckoning ended: no position fix for {until_t - self._last_fix_t:.0f} s '
                        f'(max_dead_reckoning_s {self.config.max_dead_reckoning_s:.0f} s); '
                        'starting again from the next GNSS fixes')
@@ -373,8 +381,7 @@ class TrackEstimator:
         a_hi = c.max_tram_accel_mps2
         if v_lo <= st.v <= v_hi and -a_hi <= st.a <= a_hi:
             return st
-        self.counters['state bounded (speed or acceleration)'] = (
-            self.counters.get('state bounded (speed or acceleration)', 0) + 1)
+        self.counters['state bounded (speed or acceleration)'] += 1
         x = st.x.copy()
         x[kalman.V] = min(max(x[kalman.V], v_lo), v_hi)
         x[kalman.A] = min(max(x[kalman.A], -a_hi), a_hi)

@@ -47,7 +47,7 @@ import numpy as np
 from rcas_common.track_map import Projection, TrackMap
 from rcas_estimator import kalman
 from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix,
-                                      TrackEstimator, unknown_track_message, widened)
+                                      TrackEstimator, log_normal_cdf, unknown_track_message, widened)
 from rcas_estimator.kalman import FilterConfig, FilterState
 
 CHI2_1DOF = 10.83  # p = 0.001
@@ -143,7 +143,7 @@ class NetworkEstimator(TrackEstimator):
         self.hyps: list[Hypothesis] = []
         self.known_direction = config.direction if config.track_id else 0
         self.start_track = config.track_id
-        self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})
+        self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})  # shown from 0
         self._unfit: list[tuple[float, Fix]] = []       # fixes no hypothesis took, in a row
         self._speeds: list[tuple[float, float]] = []    # recent tachograph readings (t, v)
 
@@ -261,8 +261,7 @@ class NetworkEstimator(TrackEstimator):
         tacho = self._tacho_speed(t)
         self.hyps = []
         for proj in candidates:
-            ux, uy = self.map.tangent_at(proj.track_id, proj.s_m)
-            var_fix = max(fix.variance_along(ux, uy, cfg.var_s), self.config.min_fix_std_m ** 2)
+            var_fix = max(fix.variance_along(proj.ux, proj.uy, cfg.var_s), self.config.min_fix_std_m ** 2)
             motion = self._motion_along(proj.track_id, list(recent) + [(t, fix)], var_fix)
             if motion is not None and not (self.start_track and first):
                 directions, v0 = (motion[0],), tacho if tacho is not None else motion[1]
@@ -307,9 +306,7 @@ class NetworkEstimator(TrackEstimator):
         lo = -self.config.speed_margin_mps
         hi = self.config.max_speed_mps + self.config.speed_margin_mps
         z = min(st.v - lo, hi - st.v) / sd
-        if z >= 0.0:
-            return 0.0
-        return max(math.log(max(0.5 * math.erfc(-z / math.sqrt(2.0)), 1e-300)), -50.0)
+        return 0.0 if z >= 0.0 else log_normal_cdf(z)
 
     def _tacho_speed(self, t: float) -> float | None:
         """The mean tachograph reading of the last 2 s, or None without one."""
@@ -345,13 +342,12 @@ class NetworkEstimator(TrackEstimator):
                     if g.state.s > last.d_end:
                         # a dead end (buffer stop): the tram cannot be beyond it, and a
                         # hypothesis that puts it there is weighed by how far
-                        z = (last.d_end - g.state.s) / math.sqrt(max(g.state.P[kalman.S, kalman.S], 1e-9))
-                        g.log_w += max(math.log(max(0.5 * math.erfc(-z / math.sqrt(2.0)), 1e-300)), -50.0)
+                        g.log_w += log_normal_cdf(
+                            (last.d_end - g.state.s) / math.sqrt(max(g.state.P[kalman.S, kalman.S], 1e-9)))
                         x = g.state.x.copy()
                         x[kalman.S], x[kalman.V], x[kalman.A] = last.d_end, min(x[kalman.V], 0.0), min(x[kalman.A], 0.0)
                         g.state = FilterState(g.state.t, x, widened(g.state, x))
-                        self.counters['state bounded (end of track)'] = (
-                            self.counters.get('state bounded (end of track)', 0) + 1)
+                        self.counters['state bounded (end of track)'] += 1
                     grown.append(g)  # the path stops here
                     continue
                 legs = [self._leg_after(last, tid, d) for tid, d in nexts]
@@ -403,9 +399,9 @@ class NetworkEstimator(TrackEstimator):
 
     def _gnss_update(self, t: float, fix: Fix) -> None:
         self._last_xy = (fix.x, fix.y)
-        self._last_fix_var = 0.5 * (fix.variance_along(1.0, 0.0, self.config.filter.var_s)
-                                    + fix.variance_along(0.0, 1.0, self.config.filter.var_s))
+        self._last_fix_var = fix.mean_variance(self.config.filter.var_s)
         cfg = self.config.filter
+        share = self._share   # one model of this receiver for every hypothesis of this fix
         floor = self.config.min_fix_std_m ** 2
         top = max(self.hyps, key=lambda h: h.log_w)
         top_rejected = False
@@ -427,12 +423,12 @@ class NetworkEstimator(TrackEstimator):
             ux, uy = proj.ux, proj.uy
             var_along = max(fix.variance_along(ux, uy, cfg.var_s), floor)
             var_cross = max(fix.variance_along(-uy, ux, cfg.var_s), floor)
-            var_white = max((1.0 - self._share) * var_along, floor)
+            var_white = max((1.0 - share) * var_along, floor)
             innov, S = kalman.fix_innovation(h.state, d_meas, var_white)
             # Is the fix on this path at all (the gate), and how likely is its offset
             # given the slowly varying error of the fixes so far (the weight)?
             chi2_gate = innov * innov / S + proj.distance_m ** 2 / (var_cross + self.net.map_std_m ** 2)
-            r2, S_lat = self._lateral(h, t, proj.lateral_m * leg.direction, var_cross)
+            r2, S_lat = self._lateral(h, t, proj.lateral_m * leg.direction, var_cross, share)
             gauss = math.exp(-0.5 * (innov * innov / S + r2)) / (2.0 * math.pi * math.sqrt(S * S_lat))
             # Robust weight: a multipath fix must not wipe out the right hypothesis.
             h.log_w += math.log((1.0 - eps) * gauss + eps * 1e-4)
@@ -456,7 +452,8 @@ class NetworkEstimator(TrackEstimator):
         if top_rejected:
             self.rejected['gnss: innovation beyond the chi-square gate'] += 1
 
-    def _lateral(self, h: Hypothesis, t: float, offset: float, var_cross: float) -> tuple[float, float]:
+    def _lateral(self, h: Hypothesis, t: float, offset: float, var_cross: float,
+                 share: float) -> tuple[float, float]:
         """The fix's cross-track offset (left of the driving direction) against the
         hypothesis' GNSS bias: (squared normalised residual, its variance); updates the bias.
 
@@ -464,7 +461,6 @@ class NetworkEstimator(TrackEstimator):
         from fix to fix, so a constant offset is absorbed after the first fixes,
         while an offset that grows (a leg diverging from where the fixes are) is not.
         """
-        share = self._share
         corr = share * var_cross + self.net.map_std_m ** 2
         white = max((1.0 - share) * var_cross, self.config.min_fix_std_m ** 2)
         if h.bias_var < 0.0:
@@ -560,10 +556,7 @@ class NetworkEstimator(TrackEstimator):
         whatever happened before, consistent fixes are not ignored for long."""
         if self._unfit:
             t0, prev = self._unfit[-1]
-            var = (prev.variance_along(1.0, 0.0, self.config.filter.var_s)
-                   + fix.variance_along(1.0, 0.0, self.config.filter.var_s)
-                   + prev.variance_along(0.0, 1.0, self.config.filter.var_s)
-                   + fix.variance_along(0.0, 1.0, self.config.filter.var_s))
+            var = 2.0 * (prev.mean_variance(self.config.filter.var_s) + fix.mean_variance(self.config.filter.var_s))
             reach = (self.config.max_speed_mps + self.config.speed_margin_mps) * (t - t0) + 4.0 * math.sqrt(var)
             if math.hypot(fix.x - prev.x, fix.y - prev.y) > reach:
                 self._unfit = []  # a jump: the run starts again here
@@ -629,8 +622,7 @@ class NetworkEstimator(TrackEstimator):
         P[index, index] += (z - h.state.x[index]) ** 2
         h.state = FilterState(h.state.t, h.state.x, P)
         run.clear()
-        key = f'gate re-examined: {sensor}'
-        self.counters[key] = self.counters.get(key, 0) + 1
+        self.counters[f'gate re-examined: {sensor}'] += 1
 
     def _normalise(self) -> None:
         # Merge hypotheses that have come onto the same place of the same track and
