@@ -119,11 +119,10 @@ class BrakingNode(ros.GuardedNode):
             self.counts['invalid state'] += 1
             self.pub.publish(out)
             return
-        if (state.map_digest and state.map_digest != self.map.digest) or (
-                state.track_id and state.track_id not in self.map.tracks):
+        problem = self.map.mismatch(state.map_digest, state.track_id)
+        if problem is not None:
             # the grade ahead would be read off another map than the estimate's
-            out.status = (f'the estimate is on map {state.map_digest or "(none)"}, braking has map '
-                          f'{self.map.digest}: one map_file for the whole tram')
+            out.status = problem
             self.counts['state on another map'] += 1
             self.get_logger().error(out.status, throttle_duration_sec=5.0)
             self.pub.publish(out)

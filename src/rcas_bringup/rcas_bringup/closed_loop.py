@@ -30,7 +30,7 @@ from rcas_braking.model import TramType
 from rcas_bringup.bags import write_bag
 from rcas_bringup.conflicts import LEVEL_WARNING, Conflict, Outcome, SensorModel, World, tick_messages
 from rcas_bringup.replay import DDS_RADIO, RECORD_QOS, GraphReplay, Player, ReplayStats, output_topics
-from rcas_bringup.tram import graph_in_process, merge_overrides
+from rcas_bringup.tram import MAP_NODES, graph_in_process, merge_overrides
 from rcas_common import ros
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
@@ -151,7 +151,7 @@ class Scenario:
         extra: dict[str, list[str]] = {'estimator': [f'track_id:={self.start_track}',
                                                      f'driving_direction:={self.start_direction}']}
         if self.map_file:
-            for node in ('estimator', 'braking', 'collision'):
+            for node in MAP_NODES:
                 extra.setdefault(node, []).append(f'map_file:={self.map_file}')
         return merge_overrides(base, extra)
 

@@ -162,18 +162,10 @@ class CollisionNode(ros.GuardedNode):
         self.get_logger().warning(f'degraded: {msg.status}', throttle_duration_sec=1.0)
         self.pub.publish(msg)
 
-    def map_problem(self, state: TramState) -> str | None:
-        """Why this state cannot be judged on my map (the graph runs on two maps), or None."""
-        if state.map_digest and state.map_digest != self.map.digest:
-            return (f'the estimate is on map {state.map_digest}, collision has map {self.map.digest}: '
-                    'one map_file for the whole tram')
-        if state.valid and state.track_id not in self.map.tracks:
-            return f'the estimate is on track {state.track_id!r}, which my map does not have (map_file)'
-        return None
-
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
         fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
-        problem = f'internal error: {fault}' if fault else self.map_problem(state)
+        problem = (f'internal error: {fault}' if fault
+                   else self.map.mismatch(state.map_digest, state.track_id if state.valid else None))
         if problem is not None:
             self.counts['internal error' if fault else 'state on another map'] += 1
             self.last_input_t = self.get_clock().now().nanoseconds * 1e-9

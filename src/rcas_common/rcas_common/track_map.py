@@ -496,6 +496,16 @@ class TrackMap:
         (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
         return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
 
+    def mismatch(self, digest: str, track_id: str | None) -> str | None:
+        """Why a position made on some map (its digest, its track id; either may be empty)
+        cannot be read on this one, or None: the one check of every node that takes the
+        estimator's track positions."""
+        if digest and digest != self.digest:
+            return f'the estimate is on map {digest}, mine is {self.digest}: one map_file for the whole tram'
+        if track_id and track_id not in self.tracks:
+            return f'the estimate is on track {track_id!r}, which my map does not have: one map_file for the whole tram'
+        return None
+
     def tangent_at(self, track_id: str, s_m: float) -> tuple[float, float]:
         """Unit direction of increasing s at s, in the map's metric CRS."""
         t = self._track(track_id)
