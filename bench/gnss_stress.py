@@ -27,14 +27,12 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 from dataclasses import replace
 
 import numpy as np
 
 from rcas_bringup.network_eval import score_run
-from rcas_bringup.network_scenario import NetworkRunSpec, route_heights, route_path, simulate_network_run
-from rcas_common.paths import ostrava_map_path
+from rcas_bringup.network_scenario import NetworkRunSpec, ostrava_route, route_heights, simulate_network_run
 from rcas_common.track_map import TrackMap
 from rcas_estimator.network import NetworkConfig
 
@@ -71,11 +69,10 @@ def main() -> int:
     parser.add_argument('--quick', action='store_true', help='fewer conditions')
     parser.add_argument('--only', default='', help='only the conditions whose name contains this')
     ns = parser.parse_args()
-    if not ostrava_map_path().exists():
-        print(f'the Ostrava map is not at {ostrava_map_path()}', file=sys.stderr)
+    loaded = ostrava_route()
+    if loaded is None:
         return 1
-    flat = TrackMap.from_geojson_file(ostrava_map_path())
-    full = route_path(flat)
+    flat, full = loaded
     graded: dict[float, TrackMap] = {}
     print(f'{ns.runs} runs per condition on DPO route 11 (Ostrava, OSM), multiple hypotheses')
     print('| condition | wrong branch | believed wrong | p < 0.9 on the right path | re-acquire median / max [s] '

@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 
 import numpy as np
 
 from rcas_bringup.network_eval import score_run
-from rcas_bringup.network_scenario import NetworkRunSpec, route_path, simulate_network_run
-from rcas_common.paths import ostrava_map_path
-from rcas_common.track_map import TrackMap
+from rcas_bringup.network_scenario import NetworkRunSpec, ostrava_route, simulate_network_run
 
 
 def main() -> int:
@@ -30,11 +27,10 @@ def main() -> int:
     parser.add_argument('--runs', type=int, default=200)
     parser.add_argument('--length', type=float, default=3000.0)
     ns = parser.parse_args()
-    if not ostrava_map_path().exists():
-        print(f'the Ostrava map is not at {ostrava_map_path()}', file=sys.stderr)
+    loaded = ostrava_route()
+    if loaded is None:
         return 1
-    track_map = TrackMap.from_geojson_file(ostrava_map_path())
-    full = route_path(track_map)
+    track_map, full = loaded
     rng = np.random.default_rng(2026)
     rules = ('paper', 'multi_hypothesis')
     acc = {r: {'sq': [], 'passages': 0, 'wrong': 0, 'resolve': [], 'slip': [], 'rejected': {}, 'us': [],

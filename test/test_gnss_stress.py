@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rcas_bringup.network_eval import Score, score_run
-from rcas_bringup.network_scenario import NetworkRunSpec, route_heights, route_path, simulate_network_run
+from rcas_bringup.network_scenario import NetworkRunSpec, ostrava_route, route_heights, simulate_network_run
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import TrackMap
 from rcas_estimator.network import NetworkConfig
@@ -23,8 +23,7 @@ CLEAN = dict(multipath_m=(), slip_mps=0.0)
 
 @pytest.fixture(scope='module')
 def ostrava():
-    m = TrackMap.from_geojson_file(OSTRAVA)
-    return m, route_path(m)
+    return ostrava_route()
 
 
 def runs(ostrava, n: int, network: NetworkConfig | None = None, track_map: TrackMap | None = None,

@@ -350,16 +350,27 @@ BUNDLED = (NetworkRunSpec(seed=11, d_from=24250.0, length_m=7000.0),
            NetworkRunSpec(seed=12, d_from=0.0, length_m=7000.0))
 
 
+def ostrava_route(ref: str = ROUTE) -> tuple[TrackMap, Route] | None:
+    """The Ostrava map and the longest drivable path of one of its routes, or None (said on
+    stderr) where the OSM data is not beside the project: the start of every network run."""
+    import sys
+
+    path = ostrava_map_path()
+    if not path.exists():
+        print(f'the Ostrava map is not at {path}', file=sys.stderr)
+        return None
+    track_map = TrackMap.from_geojson_file(path)
+    return track_map, route_path(track_map, ref)
+
+
 def main(args: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--out', type=Path, default=Path('out/bags'))
     ns = parser.parse_args(args)
-    path = ostrava_map_path()
-    if not path.exists():
-        print(f'the Ostrava map is not at {path}: nothing to generate')
+    loaded = ostrava_route()
+    if loaded is None:
         return 1
-    track_map = TrackMap.from_geojson_file(path)
-    full = route_path(track_map)
+    track_map, full = loaded
     for spec in BUNDLED:
         run = simulate_network_run(track_map, full, spec)
         bag = write_network_bag(track_map, run, ns.out / f'ostrava_route{ROUTE}_seed{spec.seed}')
