@@ -192,14 +192,14 @@ class World:
     def advance(self, dt: float = 0.1) -> None:
         """Both trams' motion over one decision period, in 10 ms steps."""
         tram = self.tram
+        grade = self.grade_me()   # under the tram for this period (a map vertex is metres apart)
         for k in range(10):
             tk, h = self.t + k * dt / 10, dt / 10
             v0 = self.v_me
             if tk >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
                 # braking on the grade under the tram; before, the driver holds the speed
                 torque = torque_after(tk - self.brake_me_at, 0.0, tram.brake_torque_nm, tram)
-                self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram, grade=self.grade_me()) * h,
-                                0.0)
+                self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram, grade=grade) * h, 0.0)
             self.d_me += 0.5 * (v0 + self.v_me) * h
             v0 = self.v_o
             if tk >= self.brake_o_at - 1e-9 and self.v_o > 0.0:
