@@ -1,12 +1,15 @@
 """Incoming CAM throughput of the V2X bridge: N trams x 10 Hz over UDP multicast, measured in one run.
 
     . scripts/env.sh && python bench/bridge_throughput.py [--trams 10 50 100 200] [--seconds 10]
+        [--security strict|off]
 
-The bridge runs as its own process (``v2x_bridge_node``, radio udp on a private port);
-this process plays N trams, each sending a CAM every 100 ms (GN + BTP-B + UPER bytes,
-generation times current), and counts what the bridge publishes on
+The bridge runs as its own process (``v2x_bridge_node``, radio udp on a private port,
+``security`` strict by default: every CAM's signature and ticket checked); this process
+plays N trams, each sending a CAM every 100 ms (GN + BTP-B + UPER bytes, signed with the
+station's test-PKI ticket, the certificate once a second, generation times current:
+signed ahead of the run, sent on schedule), and counts what the bridge publishes on
 ``v2x/cam_received``. The bridge's CPU share is its own user + system time over the
-window (/proc), so 100 % is one core. Also prints the encode cost per CAM.
+window (/proc), so 100 % is one core. Also prints the encode, sign and verify cost per CAM.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcas_msgs.msg import Cam
 from rcas_v2x_bridge.cam_codec import CamFields
 from rcas_v2x_bridge.its import generation_delta_time
+from rcas_v2x_bridge.pki import test_pki
 from rcas_v2x_bridge.radio import DEFAULT_GROUP
+from rcas_v2x_bridge.security import Signer, Verifier, sign
 from rcas_v2x_bridge.station import cam_packet
 
 TICK = os.sysconf('SC_CLK_TCK')
@@ -44,30 +49,42 @@ def tram_cam(station: int, t: float) -> CamFields:
                      longitudinal_acceleration_mps2=0.0, vehicle_role=None)
 
 
-def bridge_process(port: int) -> subprocess.Popen:
+def bridge_process(port: int, security: str) -> subprocess.Popen:
     cmd = [sys.executable, '-m', 'rcas_v2x_bridge.node', '--ros-args', '-p', 'radio:=udp',
-           '-p', f'radio_port:={port}', '-p', 'station_id:=1', '-r', '__ns:=/bench']
+           '-p', f'radio_port:={port}', '-p', 'station_id:=1', '-p', f'security:={security}',
+           '-r', '__ns:=/bench']
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+SIGNERS: dict[int, Signer] = {}
+
+
 def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams: int,
-            seconds: float) -> tuple[int, int, float, float]:
+            seconds: float, signed: bool) -> tuple[int, int, float, float]:
     """Send CAMs of ``trams`` stations at 10 Hz for ``seconds``; (sent, received, CPU %, send lag)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
     got.clear()
+    # every packet made (and signed) ahead, stamped with the time it is due
+    lead = 0.2 + trams * seconds * 10 * 0.5e-3
+    start_wall, start_mono = time.time() + lead, time.monotonic() + lead
+    plan = []
+    for k in range(int(seconds * 10)):
+        for i in range(trams):
+            offset = 0.1 * k + 0.1 * i / trams       # stations spread over the 100 ms
+            t = start_wall + offset
+            sid = 100 + i
+            signer = SIGNERS.setdefault(sid, Signer(test_pki().ticket(sid))) if signed else None
+            plan.append((start_mono + offset, cam_packet(tram_cam(sid, t), t, signer)))
     sent, worst_lag = 0, 0.0
     cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
-    for k in range(int(seconds * 10)):
-        slot = wall0 + 0.1 * k
-        for i in range(trams):
-            due = slot + 0.1 * i / trams            # stations spread over the 100 ms
-            while (left := due - time.monotonic()) > 0:
-                rclpy.spin_once(node, timeout_sec=min(left, 0.002))
-            worst_lag = max(worst_lag, time.monotonic() - due)
-            sock.sendto(cam_packet(tram_cam(100 + i, time.time()), time.time()), (DEFAULT_GROUP, port))
-            sent += 1
+    for due, data in plan:
+        while (left := due - time.monotonic()) > 0:
+            rclpy.spin_once(node, timeout_sec=min(left, 0.002))
+        worst_lag = max(worst_lag, time.monotonic() - due)
+        sock.sendto(data, (DEFAULT_GROUP, port))
+        sent += 1
     cpu1, wall1 = cpu_s(proc.pid), time.monotonic()
     deadline = time.monotonic() + 2.0
     while len(got) < sent and time.monotonic() < deadline:
@@ -80,7 +97,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--trams', type=int, nargs='+', default=[10, 50, 100, 200])
     parser.add_argument('--seconds', type=float, default=10.0)
+    parser.add_argument('--security', choices=('strict', 'off'), default='strict')
     ns = parser.parse_args()
+    signed = ns.security == 'strict'
 
     enc = []
     for k in range(2000):
@@ -89,6 +108,26 @@ def main() -> None:
         enc.append(time.perf_counter() - t0)
     print(f'encode one CAM frame (UPER + GN + BTP): median {statistics.median(enc) * 1e6:.0f} us, '
           f'95 % {sorted(enc)[int(0.95 * len(enc))] * 1e6:.0f} us')
+    pki = test_pki()
+    payload = cam_packet(tram_cam(100, 1.7e9), 1.7e9)[4:]
+    for kind in ('', 'brainpool'):
+        me = pki.ticket(100, kind)
+        verifier = Verifier(pki.store)
+        verifier.verify(sign(payload, 36, 1.7e9, me, True), 1.7e9)
+        cost = {}
+        for name, with_cert in (('digest', False), ('certificate', True)):
+            s_t, v_t = [], []
+            for k in range(300):
+                t0 = time.perf_counter()
+                data = sign(payload, 36, 1.7e9 + k * 0.1, me, with_cert)
+                t1 = time.perf_counter()
+                verifier.verify(data, 1.7e9 + k * 0.1)
+                v_t.append(time.perf_counter() - t1)
+                s_t.append(t1 - t0)
+            cost[name] = (statistics.median(s_t) * 1e6, statistics.median(v_t) * 1e6)
+        curve = 'brainpoolP256r1' if kind else 'NIST P-256'
+        print(f'{curve}: sign {cost["digest"][0]:.0f} us; verify a digest-signed CAM {cost["digest"][1]:.0f} us, '
+              f'a certificate-signed one {cost["certificate"][1]:.0f} us (median of 300)')
 
     port = 30000 + os.getpid() % 20000
     rclpy.init()
@@ -96,19 +135,20 @@ def main() -> None:
     got: list[int] = []
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(Cam, '/bench/v2x/cam_received', lambda m: got.append(m.station_id), qos)
-    proc = bridge_process(port)
+    proc = bridge_process(port, ns.security)
     try:
         # warm-up: until the bridge is up and its publisher matched
         deadline = time.monotonic() + 20.0
         while not got and time.monotonic() < deadline:
-            measure(node, got, proc, port, 1, 0.5)
+            measure(node, got, proc, port, 1, 0.5, signed)
         if not got:
             raise SystemExit('the bridge never published a CAM')
+        print(f'security {ns.security}')
         print('| trams x 10 Hz | CAMs/s | sent | published | dropped | bridge CPU [% of one core] | '
               'CPU per CAM [us] | sender lag max [ms] |')
         print('|---|---|---|---|---|---|---|---|')
         for n in ns.trams:
-            sent, received, cpu, lag = measure(node, got, proc, port, n, ns.seconds)
+            sent, received, cpu, lag = measure(node, got, proc, port, n, ns.seconds, signed)
             rate = sent / ns.seconds
             print(f'| {n} | {rate:.0f} | {sent} | {received} | {sent - received} | {cpu:.1f} | '
                   f'{cpu / 100.0 / rate * 1e6:.0f} | {lag * 1e3:.1f} |')

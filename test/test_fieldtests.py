@@ -12,6 +12,7 @@ from rcas_bringup.fieldtests import PAPER_TABLE_I, RunResult, run_all, table
 from rcas_bringup.replay import replay_bag
 from rcas_bringup.scenario import FIELD_RUNS
 from rcas_common.ros import to_sec
+from rcas_msgs.msg import Cam
 from rcas_v2x_bridge.station import receive
 
 NS = '/tram_1'
@@ -87,6 +88,10 @@ def test_outputs_of_every_node_are_recorded(replayed):
         cams_out = [r.cam for r in air if r.cam is not None and r.cam.station_id == 1001]
         assert cams_out and all(c.station_type == 11 and c.vehicle_length_m == 15.1 for c in cams_out)
         assert {c.station_id for c in o[f'{NS}/v2x/cam_received']} == {1002}
+        # every frame on the air is signed (TS 103 097), and the leader's all verified
+        assert all(r.packet.secured and r.packet.security.psid in (36, 37) for r in air)
+        assert {c.security for c in o[f'{NS}/v2x/cam_received']} == {Cam.SECURITY_VERIFIED}
+        assert len(o[f'{NS}/v2x/cam_received']) >= 0.95 * sum(1 for r in air if r.cam and r.cam.station_id == 1002)
         denms = [r.denm for r in air if r.denm is not None]
         assert denms and denms[0].cause_code == 97 and denms[0].sub_cause_code == 1
         assert {d.sequence_number for d in denms} == {denms[0].sequence_number} or len(denms) > 1

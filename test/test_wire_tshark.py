@@ -20,7 +20,9 @@ BAGS = Path(__file__).resolve().parent.parent / 'bags'
 FIELDS = ('frame.time_epoch', 'its.messageID', 'its.stationID', 'cam.stationType', 'denm.stationType',
           'its.vehicleLengthValue', 'its.speedValue', 'its.latitude', 'its.longitude',
           'cam.generationDeltaTime', 'its.causeCode', 'its.subCauseCode', 'its.originatingStationID',
-          'denm.termination', 'btpb.dstport', 'geonw.bh.version', 'cam.vehicleWidth', 'cam.vehicleRole')
+          'denm.termination', 'btpb.dstport', 'geonw.bh.version', 'cam.vehicleWidth', 'cam.vehicleRole',
+          'geonw.bh.nh', 'ieee1609dot2.psid', 'ieee1609dot2.generationTime', 'ieee1609dot2.signer',
+          'ieee1609dot2.digest')
 
 pytestmark = pytest.mark.skipif(shutil.which('tshark') is None,
                                 reason='tshark is not installed (./rcas setup installs it as root)')
@@ -41,6 +43,9 @@ def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
                overrides={'v2x_bridge': [f'pcap_path:={pcap}']})
     rows = dissect(pcap)
     assert rows and all(r['geonw.bh.version'] == '1' for r in rows)
+    # every frame is an IEEE 1609.2 secured packet (GN next header 2), the PSID by its service
+    assert all(r['geonw.bh.nh'] == '2' for r in rows)
+    assert {(r['its.messageID'], r['ieee1609dot2.psid']) for r in rows} == {('2', '36'), ('1', '37')}
     ours = [r for r in rows if r['its.stationID'] == '1001']
     cams = [r for r in ours if r['its.messageID'] == '2']
     denms = [r for r in ours if r['its.messageID'] == '1']
@@ -54,6 +59,19 @@ def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
     lf = [float(r['frame.time_epoch']) for r in cams if r['cam.vehicleRole'] == '1']
     assert len(lf) >= 10 and min(b - a for a, b in zip(lf, lf[1:])) >= 0.5 - 1e-3
     assert any(r['cam.vehicleRole'] == '' for r in cams)
+    # signer: the ticket's digest, the whole certificate at least once a second
+    # (TS 103 097 sec. 7.1.1: every CAM a second or more after the last one with it)
+    last_full = -1e18
+    for r in cams:
+        t = float(r['frame.time_epoch'])
+        assert (r['ieee1609dot2.signer'] == '1') == (t - last_full >= 1.0 - 1e-3), t
+        if r['ieee1609dot2.signer'] == '1':
+            last_full = t
+    assert any(r['ieee1609dot2.signer'] == '0' and len(r['ieee1609dot2.digest'].replace(':', '')) == 16
+               for r in cams)
+    # the 1609.2 generation time is ours: microseconds since 2004 (TAI), as the CAM's gdt
+    for r in cams[:20]:
+        assert int(r['ieee1609dot2.generationTime']) // 1000 % 65536 == int(r['cam.generationDeltaTime'])
 
     # Each CAM carries the estimate the bridge had when it sent it, within the ETSI resolution.
     states = read_decoded(tmp_path / 'out')[f'{NS}/state']

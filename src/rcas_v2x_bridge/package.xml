@@ -11,6 +11,7 @@
   <exec_depend>rcas_common</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-pycrate</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -14,8 +14,9 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
 from rcas_msgs.msg import Cam, GroundTruth, RadioFrame
-from rcas_v2x_bridge import convert, station
+from rcas_v2x_bridge import convert, pki, station
 from rcas_v2x_bridge.its import generation_delta_time
+from rcas_v2x_bridge.security import Signer
 
 
 def gnss_fix(t_unix: float, lat: float, lon: float, std_m: float, altitude_m: float = math.nan) -> NavSatFix:
@@ -68,12 +69,24 @@ def tram_cam(t_unix: float, station_id: int, lat: float, lon: float, heading_deg
     return cam
 
 
-def cam_frame(cam: Cam) -> RadioFrame:
-    """The CAM as the other tram's bridge puts it on the air: GN + BTP-B + UPER bytes."""
+_SIGNERS: dict[int, Signer] = {}
+
+
+def signer(station_id: int) -> Signer:
+    """The station's signer with its ticket from the test PKI (one per station, so the
+    one-second certificate rule runs over each station's own CAMs)."""
+    if station_id not in _SIGNERS:
+        _SIGNERS[station_id] = Signer(pki.test_pki().ticket(station_id))
+    return _SIGNERS[station_id]
+
+
+def cam_frame(cam: Cam, signed: bool = True) -> RadioFrame:
+    """The CAM as the other tram's bridge puts it on the air: GN + BTP-B + UPER bytes,
+    signed with the station's test-PKI ticket (the certificate at least once a second)."""
     t = ros.to_sec(cam.header.stamp)
     frame = RadioFrame()
     frame.header.stamp = cam.header.stamp
-    frame.data = station.cam_packet(convert.cam_fields(cam), t)
+    frame.data = station.cam_packet(convert.cam_fields(cam), t, signer(cam.station_id) if signed else None)
     return frame
 
 

@@ -52,6 +52,11 @@ class DriverAlertNode(ros.GuardedNode):
                 f'WARNING: brake now: gap {w.gap_m:.1f} m to tram {w.other_station_id}, '
                 f'braking {w.braking_distance_m:.1f} m + reaction {w.reaction_distance_m:.1f} m')
             self.sound(WARNING_TONE, f'warning_{stamp}.wav')
+        for note in w.status.split('; '):
+            # a station the bridge could not trust or caught misbehaving: say so, once
+            if (' unverified' in note or ' flagged: ' in note) and note not in self.display:
+                self.display.append(note)
+                self.get_logger().warning(f'display: {note}')
         self.degraded = not w.judged
         self.level = w.level
 

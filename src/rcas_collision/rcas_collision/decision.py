@@ -111,6 +111,8 @@ class Other:
     accel_mps2: float = 0.0  # its longitudinal acceleration from the CAM (braking < 0)
     position_std_m: float = 0.0   # 1-sigma, from the CAM's 95 % confidence
     speed_std_mps: float = 0.0
+    verified: bool = True         # False: its CAM failed the security check (permissive mode)
+    flag: str = ''                # why the bridge flagged the station (misbehaviour), if it did
 
 
 @dataclass(frozen=True)
@@ -380,12 +382,23 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         else:
             level = LEVEL_NONE
         ttc = p.gap_m / closing if closing > 0.0 else math.inf
-        status = f'stale CAM: widened {p.widened_m:.0f} m' if p.widened_m > 0 else ''
+        notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
+        o = by_id[p.station_id]
+        if not o.verified:
+            # anyone can send an unsigned CAM: it may make the driver look, never brake
+            if level == LEVEL_WARNING:
+                level = LEVEL_CAUTION
+            notes.append(f'tram {o.station_id} unverified: caution only')
+        if o.flag:
+            notes.append(f'tram {o.station_id} flagged: {o.flag}')
+        status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
                         **dict(terms, safety_margin_m=config.safety_margin_m + widen))
 
-    each = sorted((decision(p) for p in placed), key=lambda x: x.margin_m)
+    # the highest level decides (an unverified tram's capped one may not hide a real conflict),
+    # then the smallest margin
+    each = sorted((decision(p) for p in placed), key=lambda x: (-x.level, x.margin_m))
     return replace(each[0], others=tuple(each))
 
 

@@ -116,7 +116,7 @@ class CollisionNode(ros.GuardedNode):
         self.others[cam.station_id] = Other(
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,
-            pos_std, speed_std)
+            pos_std, speed_std, verified=cam.security != Cam.SECURITY_UNVERIFIED, flag=cam.misbehaviour)
 
     def on_denm(self, d: Denm) -> None:
         if (d.cause_code, d.sub_cause_code) not in BRAKING_DENM_CAUSES:

@@ -267,3 +267,22 @@ def test_every_tram_judged_is_in_the_decision(depot):
     d = decide(own(), 29.0, True, [far, near], depot, CFG)
     assert d.other_station_id == 4 and [x.other_station_id for x in d.others] == [4, 3]
     assert d.others[0].margin_m == d.margin_m and d.others[1].gap_m == pytest.approx(700.0 - 15.1 - 500.0, abs=0.01)
+
+
+def test_an_unverified_tram_never_raises_a_warning_on_its_own(depot):
+    real = other_at(depot, 600.0)
+    assert decide(own(), 80.0, True, [real], depot, CFG).level == LEVEL_WARNING
+    d = decide(own(), 80.0, True, [replace(real, verified=False)], depot, CFG)
+    assert d.judged and d.level == LEVEL_CAUTION and d.other_station_id == 2
+    assert d.status == 'tram 2 unverified: caution only'
+    # beside a verified tram that is in conflict, the warning stands
+    both = [replace(real, station_id=3, verified=False),
+            other_at(depot, 605.0)]
+    assert decide(own(), 80.0, True, both, depot, CFG).level == LEVEL_WARNING
+
+
+def test_a_flagged_tram_is_still_judged_and_the_display_says_why(depot):
+    flagged = replace(other_at(depot, 600.0), flag='position jump beyond what it could travel')
+    d = decide(own(), 80.0, True, [flagged], depot, CFG)
+    assert d.level == LEVEL_WARNING
+    assert d.status == 'tram 2 flagged: position jump beyond what it could travel'

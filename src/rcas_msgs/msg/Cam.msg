@@ -20,3 +20,10 @@ float64 longitudinal_acceleration_mps2
 float64 vehicle_length_m
 float64 vehicle_width_m
 uint8 vehicle_role
+
+# What the receiving bridge could check (rcas_v2x_bridge.guard).
+uint8 SECURITY_OFF = 0           # not checked (security: off, e.g. a replay of unsigned frames)
+uint8 SECURITY_VERIFIED = 1      # signature and certificate chain to the trust store checked
+uint8 SECURITY_UNVERIFIED = 2    # security: permissive, and the check failed: never warns alone
+uint8 security
+string misbehaviour              # why this station is flagged (TR 103 460 checks); '' if not

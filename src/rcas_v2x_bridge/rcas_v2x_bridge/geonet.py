@@ -6,10 +6,11 @@ layer; :mod:`rcas_v2x_bridge.link` adds and strips Ethernet / 802.11):
     basic header -> [IEEE 1609.2 secured wrapper] -> common header
     -> extended header -> BTP-B -> facilities PDU (CAM / DENM, UPER)
 
-We send unsecured packets: single-hop broadcast (CAM) and geo-broadcast circle
-(DENM). We receive unsecured and signed packets (the 1609.2 ``Ieee1609Dot2Data``
-wrapper is stripped; its signature is not verified here) with single-hop,
-topologically-scoped or geo-broadcast extended headers. Everything else is
+We build single-hop broadcast (CAM) and geo-broadcast circle (DENM) packets
+(:mod:`rcas_v2x_bridge.station` signs them). We receive unsecured and signed packets
+with single-hop, topologically-scoped or geo-broadcast extended headers; the 1609.2
+``Ieee1609Dot2Data`` wrapper goes to the ``unwrap`` function the caller chooses
+(:mod:`rcas_v2x_bridge.security`). Everything else is
 rejected with a :class:`~rcas_v2x_bridge.cam_codec.CodecError` that says why.
 """
 
@@ -19,16 +20,15 @@ import math
 import struct
 from dataclasses import dataclass
 
-from pycrate_asn1dir import ITS_IEEE1609_2
+from typing import Callable
 
 from rcas_v2x_bridge.cam_codec import CodecError
+from rcas_v2x_bridge.security import Secured, unverified
 
 GN_VERSION = 1
 ETHERTYPE_GN = 0x8947
 BTP_PORT_CAM = 2001
 BTP_PORT_DENM = 2002
-PSID_CA = 36
-PSID_DEN = 37
 
 NH_COMMON, NH_SECURED = 1, 2          # basic header next header
 NH_BTP_A, NH_BTP_B = 1, 2             # common header next header
@@ -43,7 +43,6 @@ _LPV = struct.Struct('>QIiiHH')        # long position vector, 24 bytes
 _COMMON = struct.Struct('>BBBBHBB')    # 8 bytes
 _GBC_AREA = struct.Struct('>iiHHHH')   # centre lat/lon, distance a/b, angle, reserved
 _BTP_B = struct.Struct('>HH')
-_SECURED = ITS_IEEE1609_2.Ieee1609Dot2.Ieee1609Dot2Data
 _LIFETIME_BASES_S = (0.05, 1.0, 10.0, 100.0)
 
 
@@ -87,8 +86,15 @@ class GnPacket:
     sequence_number: int = 0    # multi-hop packets only
     area: GeoArea | None = None
     btp_port_info: int = 0
-    secured: bool = False       # received inside an IEEE 1609.2 wrapper
-    psid: int | None = None     # from the 1609.2 header, when secured
+    security: Secured | None = None   # the IEEE 1609.2 wrapper it came in (None: unsecured)
+
+    @property
+    def secured(self) -> bool:
+        return self.security is not None
+
+    @property
+    def psid(self) -> int | None:
+        return self.security.psid if self.security is not None else None
 
 
 def gn_mid(station_id: int) -> int:
@@ -152,37 +158,24 @@ def encode_packet(p: GnPacket) -> bytes:
     return basic + common + extended + btp + p.payload
 
 
-def _strip_secured(data: bytes) -> tuple[bytes, int | None]:
-    """The common header and what follows, out of an IEEE 1609.2 Ieee1609Dot2Data (COER)."""
-    try:
-        _SECURED.from_oer(data)
-        v = _SECURED.get_val()
-    except Exception as exc:  # pycrate raises its own error types
-        raise CodecError('malformed IEEE 1609.2 wrapper', str(exc)) from exc
-    kind, content = v['content']
-    if kind == 'unsecuredData':
-        return content, None
-    if kind != 'signedData':
-        raise CodecError('IEEE 1609.2 content is neither signed nor unsecured', kind)
-    tbs = content['tbsData']
-    inner_kind, inner = tbs['payload'].get('data', {}).get('content', ('none', b''))
-    if inner_kind != 'unsecuredData':
-        raise CodecError('IEEE 1609.2 signed payload carries no GN packet', inner_kind)
-    return inner, tbs['headerInfo'].get('psid')
+def decode_packet(data: bytes, unwrap: Callable[[bytes], Secured] = unverified) -> GnPacket:
+    """Parse a GN packet (basic header first) down to its BTP-B payload.
 
-
-def decode_packet(data: bytes) -> GnPacket:
-    """Parse a GN packet (basic header first) down to its BTP-B payload."""
+    Args:
+        unwrap: what to do with an IEEE 1609.2 wrapper (next header 2): by default the
+            payload is taken unchecked; a :class:`~rcas_v2x_bridge.security.Verifier`'s
+            ``verify`` checks it (and raises SecurityError).
+    """
     if len(data) < 4:
         raise CodecError('too short for a GN basic header', f'{len(data)} bytes')
     version, next_header = data[0] >> 4, data[0] & 0x0F
     if version != GN_VERSION:
         raise CodecError(f'GeoNetworking version not supported (only {GN_VERSION})', f'version {version}')
     lifetime_s, hop_limit = _lifetime_s(data[2]), data[3]
-    rest, psid, secured = data[4:], None, False
+    rest, security = data[4:], None
     if next_header == NH_SECURED:
-        rest, psid = _strip_secured(rest)
-        secured = True
+        security = unwrap(rest)
+        rest = security.payload
     elif next_header != NH_COMMON:
         raise CodecError('GN basic header next header is neither common (1) nor secured (2)', str(next_header))
     if len(rest) < _COMMON.size:
@@ -219,4 +212,4 @@ def decode_packet(data: bytes) -> GnPacket:
     return GnPacket(header_type=header_type, source=source, btp_port=port,
                     payload=bytes(body[_BTP_B.size:]), traffic_class=tc, lifetime_s=lifetime_s,
                     hop_limit=hop_limit, sequence_number=seq, area=area, btp_port_info=port_info,
-                    secured=secured, psid=psid)
+                    security=security)

@@ -9,9 +9,19 @@ CAM/DENM, :mod:`rcas_v2x_bridge.station`) on a pluggable medium:
   trams in one process).
 
 The bridge applies the EN 302 637-2 CAM generation rules and the EN 302 637-3
-DENM lifecycle. Every packet that is not a CAM/DENM it can read is rejected with
-a reason, logged (throttled) and counted in /diagnostics; nothing is published
-from it.
+DENM lifecycle. Own CAMs and DENMs are signed (IEEE 1609.2 / TS 103 097) with the
+station's authorization ticket from ``pki_dir`` (:mod:`rcas_v2x_bridge.pki`); none
+goes out while the own estimate is invalid or older than ``own_state_timeout_s``.
+What comes in passes :class:`~rcas_v2x_bridge.guard.RadioGuard` (security mode,
+freshness, duplicates, rate, plausibility). Every packet that is not a CAM/DENM it
+can read or trust is rejected with a reason, logged (throttled) and counted in
+/diagnostics; nothing is published from it.
+
+On a live medium the reader thread queues packets per GN source
+(:class:`~rcas_v2x_bridge.guard.FairInbox`) and the executor takes them in turn for at
+most ``receive_budget_ms`` per 20 ms, so a flood from one station or a full channel
+cannot starve the estimator and the decision on the same executor, nor the other
+stations; what is dropped, and how late CAMs are delivered, is in /diagnostics.
 
 Subscribes:  state                rcas_msgs/TramState (own estimate)
              denm/request         rcas_msgs/DenmRequest (from rcas_collision)
@@ -23,8 +33,9 @@ Publishes:   v2x/cam_received     rcas_msgs/Cam (other trams only)
 from __future__ import annotations
 
 import math
-import queue
-from collections import Counter
+import time
+from collections import Counter, deque
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
@@ -32,8 +43,10 @@ from rclpy.clock import Clock, ClockType
 from rcas_common import ros
 from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
-from rcas_v2x_bridge.cam_codec import CamFields, CodecError
+from rcas_v2x_bridge import pki
+from rcas_v2x_bridge.cam_codec import CamFields
 from rcas_v2x_bridge.geonet import gn_mid
+from rcas_v2x_bridge.guard import MODES, Delivery, FairInbox, GuardConfig, RadioGuard, Rejection, source_key
 from rcas_v2x_bridge.link import PcapWriter
 from rcas_v2x_bridge.its import (
     CamGenState,
@@ -45,9 +58,11 @@ from rcas_v2x_bridge.its import (
     low_frequency_due,
 )
 from rcas_v2x_bridge.radio import DEFAULT_GROUP, DEFAULT_PORT, Medium, open_medium
-from rcas_v2x_bridge.station import EARTH_RADIUS_M, OwnPacket, cam_packet, denm_packet, inside_area, receive, source_vector
+from rcas_v2x_bridge.security import Identity, SecurityError, Signer, Verifier
+from rcas_v2x_bridge.station import EARTH_RADIUS_M, cam_packet, denm_packet, inside_area, source_vector
 
 MEDIA = ('udp', 'ethernet', 'dds')
+LATE_S = 0.5          # a CAM delivered later than this after its generation is counted late
 
 
 def kinematics(state: TramState) -> Kinematics:
@@ -84,9 +99,25 @@ class V2xBridgeNode(ros.GuardedNode):
             'multicast_group': (DEFAULT_GROUP, ros.plain_param('udp: multicast group of the GN packets')),
             'radio_port': (DEFAULT_PORT, ros.int_param('udp: port of the GN packets', 1, 65535)),
             'pcap_path': ('', ros.plain_param('Write every frame sent and received to this pcap ("" none)')),
+            'security': ('strict', ros.plain_param(
+                'Received packets: strict (unsigned or invalid dropped), permissive (delivered marked '
+                'unverified, never warn alone), off (unchecked: replays of unsigned recordings)')),
+            'pki_dir': ('', ros.plain_param(
+                'Trust store (trust/*.cert) and own ticket (tickets/<station_id>.cert/.pem); '
+                '"" the built-in test PKI, for tests and replays only')),
+            'max_age_s': (2.0, ros.float_param('Reject packets generated longer ago (replays, delays)', 0.1, 60.0)),
+            'own_state_timeout_s': (0.15, ros.float_param(
+                'No CAM/DENM from an own estimate older than this (one period + jitter)', 0.05, 5.0)),
+            'receive_budget_ms': (8.0, ros.float_param('Receive work per 20 ms on a live medium', 1.0, 20.0)),
+            'inbox_per_source': (4, ros.int_param('Packets queued per GN source (oldest dropped)', 1, 100)),
+            'inbox_rate_hz': (20.0, ros.float_param(
+                'Packets per second taken from one GN source (CAMs come at <= 10 Hz); more are dropped '
+                'before decoding', 1.0, 1000.0)),
         })
         if p['radio'] not in MEDIA:
             raise ValueError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
+        if p['security'] not in MODES:
+            raise ValueError(f"parameter security={p['security']!r} is not one of {MODES}")
         self.station_id = p['station_id']
         self.length_m = p['vehicle_length_m']
         self.width_m = p['vehicle_width_m']
@@ -99,6 +130,18 @@ class V2xBridgeNode(ros.GuardedNode):
         self.last_cam_t: dict[int, float] = {}
         self.gn_sequence = 0
         self.counts: Counter[str] = Counter()
+        self.own_state_timeout_s = p['own_state_timeout_s']
+        self.own_mid = gn_mid(self.station_id).to_bytes(6, 'big')
+        self.withheld = ''            # why own CAMs are not going out ('' : they are)
+        identity, verifier, pki_name = self.security_setup(p['pki_dir'], p['security'])
+        self.signer = Signer(identity)
+        self.guard = RadioGuard(GuardConfig(mode=p['security'], max_age_s=p['max_age_s'],
+                                            max_future_s=p['max_future_s']),
+                                self.station_id, verifier, self.signer, self.counts)
+        self.security_name = f"security {p['security']}, {pki_name}"
+        self.budget_s = p['receive_budget_ms'] * 1e-3
+        self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
+        self.inbox_dropped_before = 0
 
         self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.STATE_QOS)
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
@@ -120,16 +163,32 @@ class V2xBridgeNode(ros.GuardedNode):
             # and one executor wake-up serves a burst (a wake-up per packet cost more than
             # the decoding at 1000 CAMs/s: bench/bridge_throughput.py). 20 ms of latency at
             # most, against 100 ms between CAMs and between decisions.
-            self.inbox: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+            self.inbox = FairInbox(per_source=p['inbox_per_source'], rate_hz=p['inbox_rate_hz'])
             self.create_timer(0.02, self.drain_inbox, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.medium = open_medium(p['radio'], gn_mid(self.station_id), p['radio_interface'],
                                       p['multicast_group'], p['radio_port'], p['pcap_path'] or None)
             self.medium.start(self.on_medium_packet)
         self.medium_name = p['radio'] + (f" on {p['radio_interface']}" if p['radio_interface'] else '')
-        self.get_logger().info(f'station {self.station_id}: radio {self.medium_name}')
+        self.get_logger().info(f'station {self.station_id}: radio {self.medium_name}, {self.security_name}')
         self.create_timer(0.1, self.on_cam_check)  # T_CheckCamGen
         self.create_timer(0.1, self.on_denm_repeat)
         self.create_timer(1.0, self.on_diagnostics)
+
+    def security_setup(self, pki_dir: str, mode: str) -> tuple[Identity, Verifier | None, str]:
+        """Own ticket and the verifier, from pki_dir or the built-in test PKI."""
+        if not pki_dir:
+            test = pki.test_pki()
+            self.get_logger().warning(
+                'signing with the built-in RCAS test PKI (anyone can): set pki_dir for service')
+            return test.ticket(self.station_id), Verifier(test.store) if mode != 'off' else None, 'test PKI'
+        ticket = Path(pki_dir, 'tickets', f'{self.station_id}.cert')
+        try:
+            identity = pki.load_identity(ticket)
+            verifier = Verifier(pki.load_store(pki_dir)) if mode != 'off' else None
+        except (OSError, SecurityError) as exc:
+            raise ValueError(f'parameter pki_dir={pki_dir!r}: {exc} '
+                             f'(./rcas pki DIR --stations {self.station_id} writes a test PKI)') from exc
+        return identity, verifier, f'ticket {ticket}'
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -151,20 +210,38 @@ class V2xBridgeNode(ros.GuardedNode):
     def on_state(self, state: TramState) -> None:
         self.latest = state
 
-    def on_cam_check(self) -> None:
+    def own_state_problem(self, t: float) -> str:
+        """Why our own state may not go on the air now ('' : it may)."""
         state = self.latest
         if state is None:
-            return
+            return 'no own estimate yet'
         if not state.valid:
-            self.counts['CAM withheld: own state not valid'] += 1
-            return
+            return 'own estimate not valid'
+        age = t - ros.to_sec(state.header.stamp)
+        if age > self.own_state_timeout_s:
+            return f'own estimate {age:.1f} s old (estimator silent?)'
+        return ''
+
+    def on_cam_check(self) -> None:
         t = self.now_s()
+        problem = self.own_state_problem(t)
+        if problem != self.withheld:
+            if problem:
+                self.get_logger().error(f'CAMs and DENMs withheld: {problem}')
+            elif self.withheld:
+                self.get_logger().info('own estimate back: CAMs resume')
+            self.withheld = problem
+        if problem:
+            if self.latest is not None:
+                self.counts['CAM withheld: ' + ('own estimate stale' if 'old' in problem else problem)] += 1
+            return
+        state = self.latest
         send, self.cam_state = cam_due(self.cam_state, t, kinematics(state))
         if send:
             with_lf = low_frequency_due(self.last_lf_t, t)
             if with_lf:
                 self.last_lf_t = t
-            self.transmit(cam_packet(self.own_cam(state, t, with_lf), t))
+            self.transmit(cam_packet(self.own_cam(state, t, with_lf), t, self.signer))
             self.counts['CAMs sent'] += 1
 
     def own_cam(self, state: TramState, t: float, with_low_frequency: bool) -> CamFields:
@@ -190,66 +267,77 @@ class V2xBridgeNode(ros.GuardedNode):
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.on_packet(bytes(frame.data))
 
-    def on_medium_packet(self, data: bytes, _wall_s: float) -> None:
-        """Reader thread: hand the packet to the executor."""
-        self.inbox.put(data)
+    def on_medium_packet(self, data: bytes, wall_s: float) -> None:
+        """Reader thread: queue the packet under its source for the executor."""
+        self.inbox.put(data, wall_s)
 
     def drain_inbox(self) -> None:
-        while True:
-            try:
-                data = self.inbox.get_nowait()
-            except queue.Empty:
+        """Take queued packets in turn, for at most the receive budget of wall time."""
+        start = time.perf_counter()
+        while time.perf_counter() - start < self.budget_s:
+            item = self.inbox.take()
+            if item is None:
                 return
-            self.on_packet(data)
+            self.on_packet(item[1], item[0])
 
-    def reject(self, what: str, reason: str, detail: str = '') -> None:
-        self.counts[f'{what} rejected: {reason}'] += 1
-        self.get_logger().warning(f'rejected {what}: {reason}' + (f' ({detail})' if detail else ''),
-                                  throttle_duration_sec=1.0)
+    def log_rejection(self, r: Rejection) -> None:
+        text = f'rejected {r.what}: {r.reason}' + (f' ({r.detail})' if r.detail else '')
+        # (a throttled rclpy log call site keeps one severity: one call site each)
+        if r.misbehaviour:
+            self.get_logger().error(text, throttle_duration_sec=1.0)
+        else:
+            self.get_logger().warning(text, throttle_duration_sec=1.0)
 
-    def on_packet(self, data: bytes) -> None:
+    def on_packet(self, data: bytes, wall_s: float | None = None) -> None:
         now = self.now_s()
-        try:
-            got = receive(data, self.station_id)
-        except OwnPacket:
-            self.counts['own packets heard'] += 1
-            return
-        except CodecError as exc:
-            self.tap(data, 0)
-            self.reject('packet', exc.reason, exc.detail)
-            return
-        self.tap(data, got.packet.source.mid)
-        if got.cam is not None:
-            self.on_cam(convert.cam_message(got.cam, now), now)
-            return
-        me = self.latest
-        if me is not None and me.valid and not inside_area(got.packet, me.latitude_deg, me.longitude_deg):
-            self.counts['DENMs outside their destination area (not delivered)'] += 1
-            return
-        self.on_denm(convert.denm_message(got.denm, now))
+        source = source_key(data)
+        if source != self.own_mid:            # our own frames went into the pcap when sent
+            self.tap(data, int.from_bytes(source, 'big'))
+        deliveries, rejections = self.guard.receive(data, now)
+        for r in rejections:
+            self.log_rejection(r)
+        for d in deliveries:
+            if d.received.cam is not None:
+                self.on_cam(d, now, wall_s)
+            else:
+                self.on_denm_delivery(d)
 
-    def on_cam(self, cam: Cam, now: float) -> None:
-        if cam.station_id == self.station_id:
-            self.reject('CAM', 'carries our own station id from another GN address')
-            return
+    def on_cam(self, d: Delivery, now: float, wall_s: float | None) -> None:
+        cam = convert.cam_message(d.received.cam, d.generation_time_s)
+        cam.security = (Cam.SECURITY_VERIFIED if d.verified else
+                        Cam.SECURITY_OFF if self.guard.config.mode == 'off' else Cam.SECURITY_UNVERIFIED)
+        cam.misbehaviour = '; '.join(d.flags)
         problem = cam_problem(cam)
-        t = ros.to_sec(cam.header.stamp)
-        if problem is None:
-            if t <= self.last_cam_t.get(cam.station_id, -math.inf):
-                problem = 'generation time not newer than the last CAM of that station'
-            elif t > now + self.max_future_s:
-                problem = 'generation time in the future'
         if problem is not None:
             self.reject('CAM', problem, f'station {cam.station_id}')
             return
-        self.last_cam_t[cam.station_id] = t
+        self.last_cam_t[cam.station_id] = ros.to_sec(cam.header.stamp)
         self.counts['CAMs received'] += 1
+        if not d.verified and self.guard.config.mode == 'permissive':
+            self.counts['CAMs delivered unverified'] += 1
+        if d.flags:
+            self.counts['CAMs delivered from a flagged station'] += 1
         self.cam_in.publish(cam)
+        # delivery delay: generation to publish, on the node's clock (queueing included)
+        delay = now - ros.to_sec(cam.header.stamp)
+        if wall_s is not None:
+            delay = max(delay, time.time() - wall_s)
+        self.delays.append((time.monotonic(), delay))
+        if delay > LATE_S:
+            self.counts['CAMs delivered late (> 0.5 s)'] += 1
+
+    def on_denm_delivery(self, d: Delivery) -> None:
+        me = self.latest
+        if me is not None and me.valid and not inside_area(d.received.packet, me.latitude_deg, me.longitude_deg):
+            self.counts['DENMs outside their destination area (not delivered)'] += 1
+            return
+        self.on_denm(convert.denm_message(d.received.denm, self.now_s()))
+
+    def reject(self, what: str, reason: str, detail: str = '') -> None:
+        self.counts[f'{what} rejected: {reason}'] += 1
+        self.log_rejection(Rejection(what, reason, detail))
 
     def on_denm(self, denm: Denm) -> None:
-        if denm.station_id == self.station_id:
-            self.reject('DENM', 'carries our own station id from another GN address')
-            return
         if not (math.isfinite(denm.event_latitude_deg) and math.isfinite(denm.event_longitude_deg)):
             self.reject('DENM', 'event position unavailable', f'station {denm.station_id}')
             return
@@ -271,6 +359,11 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def send_denm(self, ev: DenmEvent) -> None:
         t = self.now_s()
+        problem = self.own_state_problem(t)
+        if problem and not ev.terminated:
+            # a warning about where we were, not where we are, would mislead
+            self.counts['DENM withheld: own estimate stale or invalid'] += 1
+            return
         msg = Denm()
         msg.header.stamp = ros.to_stamp(t)
         msg.station_id = self.station_id
@@ -289,22 +382,55 @@ class V2xBridgeNode(ros.GuardedNode):
                                 else (ev.latitude_deg, ev.longitude_deg, 0.0, math.nan))
         self.gn_sequence = (self.gn_sequence + 1) % 65536
         source = source_vector(self.station_id, Cam.STATION_TYPE_TRAM, t, lat, lon, v, heading)
-        self.transmit(denm_packet(convert.denm_fields(msg), source, self.gn_sequence, self.radius_m))
+        self.transmit(denm_packet(convert.denm_fields(msg), source, self.gn_sequence, self.radius_m,
+                                  self.signer, t))
         self.counts['DENMs sent'] += 1
 
+    def delay_values(self) -> dict[str, float]:
+        """CAM delivery delay over the last second (generation to publish)."""
+        cutoff = time.monotonic() - 1.0
+        recent = sorted(d for t, d in self.delays if t >= cutoff)
+        if not recent:
+            return {}
+        pick = lambda q: recent[min(int(q * len(recent)), len(recent) - 1)] * 1e3  # noqa: E731
+        return {'CAM delay p50 ms (last s)': round(pick(0.5), 1), 'CAM delay p99 ms (last s)': round(pick(0.99), 1),
+                'CAM delay max ms (last s)': round(recent[-1] * 1e3, 1)}
+
     def on_diagnostics(self) -> None:
-        rejected = sum(v for k, v in self.counts.items() if 'rejected' in k)
-        failed = self.counts['send failed']
+        counts = self.counts
+        rejected = sum(v for k, v in counts.items() if 'rejected' in k)
+        misbehaviour = sum(v for k, v in counts.items() if 'misbehaviour' in k)
+        failed = counts['send failed']
         fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
-        level = (DiagnosticStatus.ERROR if failed or fault
-                 else DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK)
-        values = dict(sorted(self.counts.items()))
+        delays = self.delay_values()
+        late = delays.get('CAM delay p99 ms (last s)', 0.0) > LATE_S * 1e3
+        flood = 0
+        if self.medium is not None:
+            total = self.inbox.rate_dropped + self.inbox.dropped
+            flood, self.inbox_dropped_before = total - self.inbox_dropped_before, total
+        level = (DiagnosticStatus.ERROR if failed or fault or self.withheld
+                 else DiagnosticStatus.WARN if rejected or late or flood else DiagnosticStatus.OK)
+        values = dict(sorted(counts.items()))
         values['stations heard'] = len(self.last_cam_t)
+        values['stations flagged'] = len(self.guard.flagged)
+        values['held for a certificate'] = self.guard.pending_count
+        if self.medium is not None:
+            values['inbox dropped: source above its rate'] = self.inbox.rate_dropped
+            values['inbox dropped: source queue full'] = self.inbox.dropped
+            values['inbox queued'] = self.inbox.size
+        values.update(delays)
         values.update(self.fault_values())
+        message = (f'station {self.station_id} on {self.medium_name}, {self.security_name}: '
+                   f'{rejected} rejected, {misbehaviour} misbehaviour')
+        if self.withheld:
+            message = f'CAMs withheld: {self.withheld}; ' + message
+        if flood:
+            message = f'radio flood: {flood} packets dropped in the last second; ' + message
+        if late:
+            message = f"CAMs delivered late (p99 {delays['CAM delay p99 ms (last s)']:.0f} ms); " + message
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: radio',
-            self.get_namespace(), level,
-            f'station {self.station_id} on {self.medium_name}, {rejected} rejected', values))
+            self.get_namespace(), level, message, values))
 
     def destroy_node(self) -> None:
         if self.medium is not None:

@@ -27,6 +27,13 @@ def state(node, lat, lon, v):
     return m
 
 
+def keep_publishing(node, pub, lat, lon, v):
+    """Publish a state now and every 0.1 s (as the estimator does): a bridge sends nothing
+    from an estimate older than own_state_timeout_s."""
+    pub.publish(state(node, lat, lon, v))
+    node.create_timer(0.1, lambda: pub.publish(state(node, lat, lon, v)))
+
+
 def radio_params(radio: str, tmp_path, name: str) -> list[Parameter]:
     # A port of this test process only, so a tram graph running on the host is not heard.
     port = 20000 + os.getpid() % 20000
@@ -55,8 +62,8 @@ def test_cams_and_denms_between_two_trams(radio, tmp_path):
             ex.add_node(n)
         assert spin_until(ex, lambda: sa.get_subscription_count() and sb.get_subscription_count()
                           and req.get_subscription_count())
-        sa.publish(state(probe, 49.8181, 18.2450, 8.0))
-        sb.publish(state(probe, 49.8190, 18.2480, 0.0))
+        keep_publishing(probe, sa, 49.8181, 18.2450, 8.0)
+        keep_publishing(probe, sb, 49.8190, 18.2480, 0.0)
         assert spin_until(ex, lambda: at_b and at_a)
         cam = at_b[-1]
         assert cam.station_id == 1 and cam.station_type == Cam.STATION_TYPE_TRAM == 11
@@ -135,9 +142,9 @@ def test_denm_is_not_delivered_outside_its_destination_area():
             ex.add_node(n)
         assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs.values())
                           and req.get_subscription_count())
-        pubs['a'].publish(state(probe, 49.8181, 18.2450, 8.0))
-        pubs['n'].publish(state(probe, 49.8190, 18.2480, 0.0))     # ~240 m away
-        pubs['f'].publish(state(probe, 49.8370, 18.2450, 0.0))     # 2.1 km north
+        keep_publishing(probe, pubs['a'], 49.8181, 18.2450, 8.0)
+        keep_publishing(probe, pubs['n'], 49.8190, 18.2480, 0.0)     # ~240 m away
+        keep_publishing(probe, pubs['f'], 49.8370, 18.2450, 0.0)     # 2.1 km north
         assert spin_until(ex, lambda: all(n.latest is not None for n in (a, near, far)))
         r = DenmRequest()
         r.active, r.cause_code, r.sub_cause_code = True, Denm.CAUSE_CODE_COLLISION_RISK, 1
@@ -147,4 +154,74 @@ def test_denm_is_not_delivered_outside_its_destination_area():
         ex.spin_once(timeout_sec=0.1)
         assert got['f'] == [] and got['n'][0].originating_station_id == 1
         for n in (a, near, far, probe):
+            n.destroy_node()
+
+
+def test_bridges_sign_with_tickets_from_a_pki_directory(tmp_path):
+    from rcas_v2x_bridge import pki
+    pki.write(tmp_path / 'pki', [1, 2])
+    with ros_context() as ctx:
+        params = lambda sid: [Parameter('station_id', value=sid), Parameter('radio', value='dds'),  # noqa: E731
+                              Parameter('pki_dir', value=str(tmp_path / 'pki'))]
+        a = V2xBridgeNode(context=ctx, namespace='/tram_a', parameter_overrides=params(1))
+        b = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=params(2))
+        probe = Node('probe', context=ctx)
+        at_b, air = [], []
+        probe.create_subscription(Cam, '/tram_b/v2x/cam_received', at_b.append, ros.STATE_QOS)
+        probe.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC, air.append, ros.RADIO_QOS)
+        sa = probe.create_publisher(TramState, '/tram_a/state', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (a, b, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: sa.get_subscription_count())
+        keep_publishing(probe, sa, 49.8181, 18.2450, 8.0)
+        assert spin_until(ex, lambda: len(at_b) >= 3)
+        assert all(c.security == Cam.SECURITY_VERIFIED for c in at_b)
+        assert all(receive(bytes(f.data)).packet.secured for f in air)
+        ticket = pki.load_identity(tmp_path / 'pki/tickets/1.cert').certificate
+        assert b.guard.verifier.tickets.get(ticket.digest) is not None     # tram a's own ticket
+        for n in (a, b, probe):
+            n.destroy_node()
+        # a station without a ticket in the directory does not start, and says what to do
+        with pytest.raises(ValueError, match=r'pki_dir=.*tickets/3.cert.*rcas pki DIR --stations 3'):
+            V2xBridgeNode(context=ctx, namespace='/tram_c', parameter_overrides=params(3))
+
+
+def test_no_cam_or_denm_from_a_stale_or_invalid_own_estimate():
+    with ros_context() as ctx:
+        a = V2xBridgeNode(context=ctx, namespace='/tram_a', parameter_overrides=[
+            Parameter('station_id', value=1), Parameter('radio', value='dds')])
+        probe = Node('probe', context=ctx)
+        air, diags = [], []
+        probe.create_subscription(RadioFrame, ros.RADIO_FRAME_TOPIC, air.append, ros.RADIO_QOS)
+        from diagnostic_msgs.msg import DiagnosticArray
+        probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+        sa = probe.create_publisher(TramState, '/tram_a/state', ros.STATE_QOS)
+        req = probe.create_publisher(DenmRequest, '/tram_a/denm/request', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (a, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: sa.get_subscription_count() and req.get_subscription_count())
+        sa.publish(state(probe, 49.8181, 18.2450, 8.0))          # one estimate, then the estimator dies
+        assert spin_until(ex, lambda: air)
+        sent_before = len(air)
+        spin_until(ex, lambda: False, timeout_s=1.5)
+        assert len(air) == sent_before == 1                        # nothing more from a frozen state
+        assert a.counts['CAM withheld: own estimate stale'] >= 10
+        r = DenmRequest()
+        r.active, r.cause_code, r.sub_cause_code = True, Denm.CAUSE_CODE_COLLISION_RISK, 1
+        r.event_latitude_deg, r.event_longitude_deg, r.validity_duration_s = 49.8181, 18.2450, 2.0
+        req.publish(r)
+        assert spin_until(ex, lambda: a.counts['DENM withheld: own estimate stale or invalid'] >= 1)
+        assert len(air) == 1
+        radio = lambda: [s for d in diags for s in d.status if s.name.endswith('v2x_bridge: radio')]  # noqa: E731
+        assert spin_until(ex, lambda: any('CAMs withheld: own estimate' in s.message for s in radio()))
+        assert [s for s in radio() if 'CAMs withheld' in s.message][0].level == bytes([2])    # ERROR
+        # an invalid estimate: the same
+        bad = state(probe, 49.8181, 18.2450, 8.0)
+        bad.valid = False
+        sa.publish(bad)
+        spin_until(ex, lambda: False, timeout_s=0.5)
+        assert len(air) == 1 and a.counts['CAM withheld: own estimate not valid'] >= 1
+        for n in (a, probe):
             n.destroy_node()
