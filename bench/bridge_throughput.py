@@ -26,6 +26,8 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from diagnostic_msgs.msg import DiagnosticArray
+
 from rcas_msgs.msg import Cam
 from rcas_v2x_bridge.cam_codec import CamFields
 from rcas_v2x_bridge.its import generation_delta_time
@@ -67,7 +69,7 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
     got.clear()
     # every packet made (and signed) ahead, stamped with the time it is due
-    lead = 0.2 + trams * seconds * 10 * 0.5e-3
+    lead = 1.0 + trams * seconds * 10 * (1.0e-3 if signed else 0.4e-3)   # encoding and signing ahead
     start_wall, start_mono = time.time() + lead, time.monotonic() + lead
     plan = []
     for k in range(int(seconds * 10)):
@@ -135,6 +137,9 @@ def main() -> None:
     got: list[int] = []
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(Cam, '/bench/v2x/cam_received', lambda m: got.append(m.station_id), qos)
+    diags: list = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diags.extend(
+        s for s in m.status if s.name.endswith('v2x_bridge: radio')), 10)
     proc = bridge_process(port, ns.security)
     try:
         # warm-up: until the bridge is up and its publisher matched
@@ -152,6 +157,10 @@ def main() -> None:
             rate = sent / ns.seconds
             print(f'| {n} | {rate:.0f} | {sent} | {received} | {sent - received} | {cpu:.1f} | '
                   f'{cpu / 100.0 / rate * 1e6:.0f} | {lag * 1e3:.1f} |')
+            if diags and sent > received:
+                drops = {kv.key: kv.value for kv in diags[-1].values
+                         if ('dropped' in kv.key or 'rejected' in kv.key or 'late' in kv.key) and kv.value != '0'}
+                print(f'  (bridge /diagnostics: {drops})')
     finally:
         proc.terminate()
         proc.wait(timeout=10)

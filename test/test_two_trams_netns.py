@@ -19,6 +19,7 @@ import pytest
 
 from rcas_bringup.bags import read_decoded
 from rcas_bringup.scenario import FIELD_RUNS, generate_leader
+from rcas_msgs.msg import Cam
 from rcas_v2x_bridge.link import gn_packets
 from rcas_v2x_bridge.station import receive
 
@@ -112,4 +113,8 @@ def test_follower_warns_and_the_leader_hears_its_denm_across_namespaces(air, tmp
     # what crossed the link, as each side captured it
     heard = [receive(gn) for _, gn in gn_packets(tmp_path / 'leader.pcap') if isinstance(gn, bytes)]
     assert any(r.denm is not None and r.denm.station_id == 1001 for r in heard)
+    # every frame on the link signed (TS 103 097), every CAM either side took verified
+    assert heard and all(r.packet.secured and r.packet.security.psid in (36, 37) for r in heard)
+    assert {c.security for c in f_out['/tram_1/v2x/cam_received']} == {Cam.SECURITY_VERIFIED}
+    assert {c.security for c in l_out['/tram_2/v2x/cam_received']} == {Cam.SECURITY_VERIFIED}
     print(f'follower warned at a gap of {warned[0].gap_m:.1f} m; leader got {len(denms)} DENMs')

@@ -36,6 +36,7 @@ from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRe
 
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
 UNKNOWN_SPEED_STD_MPS = 0.5
+OFF_TRACK_M = 50.0              # a tram farther from every track (inside the map) misbehaves
 
 
 class CollisionNode(ros.GuardedNode):
@@ -113,10 +114,21 @@ class CollisionNode(ros.GuardedNode):
         # CAM confidences are 95 % bounds (2 sigma); unavailable: a plain GNSS receiver's.
         pos_std = cam.position_confidence_m / 2 if math.isfinite(cam.position_confidence_m) else UNKNOWN_POSITION_STD_M
         speed_std = cam.speed_confidence_mps / 2 if math.isfinite(cam.speed_confidence_mps) else UNKNOWN_SPEED_STD_MPS
+        flag = cam.misbehaviour
+        if cam.station_type == Cam.STATION_TYPE_TRAM:
+            # a tram is on a track: one well inside my map yet far from every track is not
+            # what it says it is (ETSI TR 103 460 style plausibility; the bridge has no map)
+            x, y = self.map.to_xy(cam.latitude_deg, cam.longitude_deg)
+            off = self.map.distance_to_nearest(x, y)
+            if off > OFF_TRACK_M and self.map.covers(x, y):
+                self.counts['misbehaviour: tram off every track'] += 1
+                self.get_logger().error(f'tram {cam.station_id} reports a position {off:.0f} m from every track '
+                                        '(misbehaviour)', throttle_duration_sec=1.0)
+                flag = '; '.join(f for f in (flag, f'tram off every track ({off:.0f} m)') if f)
         self.others[cam.station_id] = Other(
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,
-            pos_std, speed_std, verified=cam.security != Cam.SECURITY_UNVERIFIED, flag=cam.misbehaviour)
+            pos_std, speed_std, verified=cam.security != Cam.SECURITY_UNVERIFIED, flag=flag)
 
     def on_denm(self, d: Denm) -> None:
         if (d.cause_code, d.sub_cause_code) not in BRAKING_DENM_CAUSES:

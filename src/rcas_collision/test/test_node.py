@@ -137,3 +137,33 @@ def test_a_leader_whose_denm_says_it_brakes_is_judged_braking():
         assert spin_until(ex, lambda: 2 not in node.braking_until)
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_a_tram_off_every_track_inside_the_map_is_misbehaviour():
+    from pyproj import Geod
+    depot = TrackMap.from_geojson_file(default_map_path())
+    p = depot.point_at('depot_1', 500.0)
+    with ros_context() as ctx:
+        node = CollisionNode(context=ctx, namespace='/t_off')
+        probe = Node('probe', context=ctx)
+        cam_pub = probe.create_publisher(Cam, '/t_off/v2x/cam_received', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (node, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: cam_pub.get_subscription_count())
+        for sid, lateral in ((5, 0.0), (6, 120.0), (7, 20_000.0)):   # on the track, off it, off the map
+            lon, lat, _ = Geod(ellps='WGS84').fwd(p.longitude_deg, p.latitude_deg, p.heading_deg - 90.0, lateral)
+            cam = Cam()
+            cam.header.stamp = ros.to_stamp(1000.0)
+            cam.station_id, cam.station_type, cam.latitude_deg, cam.longitude_deg = sid, 11, lat, lon
+            cam.heading_deg, cam.speed_mps, cam.vehicle_length_m = p.heading_deg, 0.0, 15.1
+            cam_pub.publish(cam)
+        assert spin_until(ex, lambda: len(node.others) == 3)
+        x, y = depot.to_xy(*reversed(Geod(ellps='WGS84').fwd(p.longitude_deg, p.latitude_deg,
+                                                              p.heading_deg - 90.0, 120.0)[:2]))
+        assert depot.covers(x, y)
+        assert node.counts['misbehaviour: tram off every track'] == 1
+        assert node.others[6].flag == 'tram off every track (120 m)'
+        assert node.others[5].flag == '' and node.others[7].flag == ''   # beyond my map: no judgement
+        for n in (node, probe):
+            n.destroy_node()

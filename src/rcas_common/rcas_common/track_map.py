@@ -383,6 +383,12 @@ class TrackMap:
             segs = segs[np.isin(self._owner, list(wanted))]
         return self._project(x, y, segs)
 
+    def covers(self, x: float, y: float, margin_m: float = 100.0) -> bool:
+        """Whether a point lies within the map's extent (its tracks' bounding box and a
+        margin): outside it, no track here says anything about the point."""
+        lo, hi = self._index.mins, self._index.maxes
+        return bool(lo[0] - margin_m <= x <= hi[0] + margin_m and lo[1] - margin_m <= y <= hi[1] + margin_m)
+
     def distance_to_nearest(self, x: float, y: float) -> float:
         """Distance to the nearest track, within the index spacing (2.5 m) and fast."""
         d, _ = self._index.query((x, y))

@@ -32,6 +32,7 @@ counted; misbehaviour reasons are prefixed ``misbehaviour:``):
 from __future__ import annotations
 
 import math
+import struct
 import threading
 from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
@@ -342,23 +343,58 @@ class RadioGuard:
 
 # -- the inbox between the radio's reader thread and the executor --------------------
 
+def _common_header_offset(data: bytes) -> int | None:
+    """Where the GN common header starts, without decoding (None: not found)."""
+    nh = data[0] & 0x0F
+    if nh != 2:
+        return 4
+    # 03 81 00 (version, signedData, sha256), payload preamble, 03 80 (unsecuredData), length
+    if data[4:7] != b'\x03\x81\x00' or data[8:10] != b'\x03\x80':
+        return None
+    n = data[10]
+    return 11 if n < 0x80 else 11 + (n & 0x7F)
+
+
 def source_key(data: bytes) -> bytes:
-    """The GN source address of a packet, read without decoding it (b'' when it cannot
-    be found: such packets share one queue). Unsecured: the long position vector after
-    the common header. Secured (COER SignedData with an unsecuredData payload): the same,
-    after the wrapper's fixed prefix and the payload's length."""
+    """The GN source address (48-bit MID) of a packet, read without decoding it (b'' when it
+    cannot be found: such packets share one queue). Unsecured: the long position vector
+    after the common header. Secured (COER SignedData with an unsecuredData payload): the
+    same, after the wrapper's fixed prefix and the payload's length."""
     try:
-        nh = data[0] & 0x0F
-        off = 4
-        if nh == 2:
-            # 03 81 00 (version, signedData, sha256), payload preamble, 03 80 (unsecuredData)
-            if data[4:7] != b'\x03\x81\x00' or data[8:10] != b'\x03\x80':
-                return b''
-            n = data[10]
-            off = 11 if n < 0x80 else 11 + (n & 0x7F)
-        ht = data[off + 1]
-        lpv = off + 8 + (0 if ht == 0x50 else 4)
-        return bytes(data[lpv + 2:lpv + 8])    # the 48-bit MID
+        off = _common_header_offset(data)
+        if off is None:
+            return b''
+        lpv = off + 8 + (0 if data[off + 1] == 0x50 else 4)
+        return bytes(data[lpv + 2:lpv + 8])
+    except IndexError:
+        return b''
+
+
+def source_position(data: bytes) -> tuple[float, float] | None:
+    """(latitude, longitude) of the GN source position vector, read without decoding."""
+    try:
+        off = _common_header_offset(data)
+        if off is None:
+            return None
+        lpv = off + 8 + (0 if data[off + 1] == 0x50 else 4)
+        lat, lon = struct.unpack_from('>ii', data, lpv + 12)
+        return lat * 1e-7, lon * 1e-7
+    except (IndexError, struct.error):
+        return None
+
+
+def _digest_signer(data: bytes) -> bool:
+    """Whether a secured packet of the common shape is signed with a digest (the signer
+    field, 80 + 8 bytes, right before the 66-byte signature)."""
+    return len(data) > 80 and data[0] & 0x0F == 2 and data[-75] == 0x80
+
+
+def queue_key(data: bytes) -> bytes:
+    """The source address and the GN header type: a station's CAMs (single-hop) and DENMs
+    (geo-broadcast) queue apart, so a newer CAM never supersedes a DENM."""
+    try:
+        off = _common_header_offset(data)
+        return source_key(data) + (bytes((data[off + 1],)) if off is not None else b'')
     except IndexError:
         return b''
 
@@ -370,9 +406,12 @@ class FairInbox:
     Each source has a token bucket (``rate_hz``, ``burst``): a station sends CAMs at most at
     10 Hz and DENM repetitions beside them, so packets beyond twice that are dropped on
     arrival, before any decoding or signature check (counted in ``rate_dropped``). What is
-    left waits in the source's own queue (``per_source`` packets, the oldest dropped,
-    counted in ``dropped``), so a station that floods cannot push out any other station's
-    packets; ``max_sources`` bounds the memory of a flood of spoofed addresses.
+    left waits in the source's own queue (per source and header type: CAMs and DENMs
+    apart; ``per_source`` packets, the oldest dropped, counted in ``dropped``), so a station
+    that floods cannot push out any other station's packets; ``max_sources`` bounds the
+    memory of a flood of spoofed addresses. When the executor cannot keep up (a full
+    channel), a source's turn takes its newest packet and drops the older ones it
+    supersedes (``superseded``): a late CAM is worth less than the next one.
     """
 
     per_source: int = 4
@@ -383,19 +422,24 @@ class FairInbox:
     buckets: dict = field(default_factory=dict)         # source -> (tokens, last wall time)
     dropped: int = 0
     rate_dropped: int = 0
+    superseded: int = 0
     size: int = 0
+    own_position: tuple[float, float] | None = None    # set by the bridge from its estimate
+    age_priority_m_per_s: float = 1000.0
+    unknown_distance_m: float = 5000.0
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def put(self, data: bytes, wall_s: float) -> None:
-        key = source_key(data)
+        key = queue_key(data)
+        source = key[:6]
         with self.lock:
-            tokens, last = self.buckets.get(key, (self.burst, wall_s))
+            tokens, last = self.buckets.get(source, (self.burst, wall_s))
             tokens = min(self.burst, tokens + (wall_s - last) * self.rate_hz)
             if tokens < 1.0:
-                self.buckets[key] = (tokens, wall_s)
+                self.buckets[source] = (tokens, wall_s)
                 self.rate_dropped += 1
                 return
-            self.buckets[key] = (tokens - 1.0, wall_s)
+            self.buckets[source] = (tokens - 1.0, wall_s)
             if len(self.buckets) > 4 * self.max_sources:
                 self.buckets.clear()          # a spoofed-address flood: forget, start again
             q = self.queues.get(key)
@@ -409,19 +453,44 @@ class FairInbox:
                 q.popleft()
                 self.dropped += 1
                 self.size -= 1
-            q.append((wall_s, data))
+            q.append((wall_s, data, source_position(data) if self.own_position is not None else None))
             self.size += 1
 
-    def take(self) -> tuple[float, bytes] | None:
-        """The oldest packet of the next source in turn."""
+    def take(self, now_wall_s: float | None = None) -> tuple[float, bytes] | None:
+        """The newest packet of the source whose turn it is (older ones of it are superseded).
+
+        Without ``own_position`` sources take turns round-robin. With it, the nearest
+        source goes first, less ``age_priority_m_per_s`` per second its packet has waited,
+        so under a full channel the trams that can matter keep their CAM rate and far ones
+        still get a turn.
+        """
         with self.lock:
-            while self.queues:
-                key, q = self.queues.popitem(last=False)
-                if not q:
-                    continue
-                item = q.popleft()
-                self.size -= 1
-                if q:
-                    self.queues[key] = q        # back of the round
-                return item
-            return None
+            if not self.queues:
+                return None
+            if self.own_position is None or now_wall_s is None:
+                key = next(iter(self.queues))
+            else:
+                lat0, lon0 = self.own_position
+                best = math.inf
+                key = None
+                for k, q in self.queues.items():
+                    wall, _data, pos = q[0]
+                    d = (distance_m(lat0, lon0, pos[0], pos[1]) if pos is not None else self.unknown_distance_m)
+                    score = d - self.age_priority_m_per_s * (now_wall_s - wall)
+                    if score < best:
+                        best, key = score, k
+            q = self.queues.pop(key)
+            wall, data, pos = q.pop()
+            if q and _digest_signer(data):
+                # an older packet that carries its signer's certificate is not superseded by a
+                # digest-signed one, which could not be verified without it: it goes first
+                for k in range(len(q) - 1, -1, -1):
+                    if not _digest_signer(q[k][1]) and q[k][1][0] & 0x0F == 2:
+                        older = q[k]
+                        self.superseded += len(q) - 1
+                        self.size -= len(q) - 1
+                        self.queues[key] = deque([(wall, data, pos)])
+                        return older[0], older[1]
+            self.superseded += len(q)
+            self.size -= 1 + len(q)
+            return wall, data

@@ -38,6 +38,7 @@ from collections import Counter, deque
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 
 from rcas_common import ros
@@ -99,16 +100,17 @@ class V2xBridgeNode(ros.GuardedNode):
             'multicast_group': (DEFAULT_GROUP, ros.plain_param('udp: multicast group of the GN packets')),
             'radio_port': (DEFAULT_PORT, ros.int_param('udp: port of the GN packets', 1, 65535)),
             'pcap_path': ('', ros.plain_param('Write every frame sent and received to this pcap ("" none)')),
-            'security': ('strict', ros.plain_param(
+            # dynamic typing: YAML and `-p security:=off` read a bare off as the bool false
+            'security': ('strict', ParameterDescriptor(dynamic_typing=True, description=(
                 'Received packets: strict (unsigned or invalid dropped), permissive (delivered marked '
-                'unverified, never warn alone), off (unchecked: replays of unsigned recordings)')),
+                'unverified, never warn alone), off (unchecked: replays of unsigned recordings)'))),
             'pki_dir': ('', ros.plain_param(
                 'Trust store (trust/*.cert) and own ticket (tickets/<station_id>.cert/.pem); '
                 '"" the built-in test PKI, for tests and replays only')),
             'max_age_s': (2.0, ros.float_param('Reject packets generated longer ago (replays, delays)', 0.1, 60.0)),
             'own_state_timeout_s': (0.15, ros.float_param(
                 'No CAM/DENM from an own estimate older than this (one period + jitter)', 0.05, 5.0)),
-            'receive_budget_ms': (8.0, ros.float_param('Receive work per 20 ms on a live medium', 1.0, 20.0)),
+            'receive_budget_ms': (12.0, ros.float_param('Receive work per 20 ms on a live medium', 1.0, 20.0)),
             'inbox_per_source': (4, ros.int_param('Packets queued per GN source (oldest dropped)', 1, 100)),
             'inbox_rate_hz': (20.0, ros.float_param(
                 'Packets per second taken from one GN source (CAMs come at <= 10 Hz); more are dropped '
@@ -116,6 +118,8 @@ class V2xBridgeNode(ros.GuardedNode):
         })
         if p['radio'] not in MEDIA:
             raise ValueError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
+        if p['security'] is False:
+            p['security'] = 'off'
         if p['security'] not in MODES:
             raise ValueError(f"parameter security={p['security']!r} is not one of {MODES}")
         self.station_id = p['station_id']
@@ -209,6 +213,9 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_state(self, state: TramState) -> None:
         self.latest = state
+        if self.medium is not None and state.valid:
+            # nearer stations go first when the channel is full
+            self.inbox.own_position = (state.latitude_deg, state.longitude_deg)
 
     def own_state_problem(self, t: float) -> str:
         """Why our own state may not go on the air now ('' : it may)."""
@@ -226,7 +233,9 @@ class V2xBridgeNode(ros.GuardedNode):
         t = self.now_s()
         problem = self.own_state_problem(t)
         if problem != self.withheld:
-            if problem:
+            if problem and self.latest is None:
+                self.get_logger().info(f'no CAMs yet: {problem}')
+            elif problem:
                 self.get_logger().error(f'CAMs and DENMs withheld: {problem}')
             elif self.withheld:
                 self.get_logger().info('own estimate back: CAMs resume')
@@ -275,7 +284,7 @@ class V2xBridgeNode(ros.GuardedNode):
         """Take queued packets in turn, for at most the receive budget of wall time."""
         start = time.perf_counter()
         while time.perf_counter() - start < self.budget_s:
-            item = self.inbox.take()
+            item = self.inbox.take(time.time())
             if item is None:
                 return
             self.on_packet(item[1], item[0])
@@ -406,10 +415,11 @@ class V2xBridgeNode(ros.GuardedNode):
         late = delays.get('CAM delay p99 ms (last s)', 0.0) > LATE_S * 1e3
         flood = 0
         if self.medium is not None:
-            total = self.inbox.rate_dropped + self.inbox.dropped
+            total = self.inbox.rate_dropped + self.inbox.dropped + self.inbox.superseded
             flood, self.inbox_dropped_before = total - self.inbox_dropped_before, total
-        level = (DiagnosticStatus.ERROR if failed or fault or self.withheld
-                 else DiagnosticStatus.WARN if rejected or late or flood else DiagnosticStatus.OK)
+        silent = self.withheld and self.latest is not None     # (before the first estimate: WARN)
+        level = (DiagnosticStatus.ERROR if failed or fault or silent
+                 else DiagnosticStatus.WARN if rejected or late or flood or self.withheld else DiagnosticStatus.OK)
         values = dict(sorted(counts.items()))
         values['stations heard'] = len(self.last_cam_t)
         values['stations flagged'] = len(self.guard.flagged)
@@ -417,6 +427,7 @@ class V2xBridgeNode(ros.GuardedNode):
         if self.medium is not None:
             values['inbox dropped: source above its rate'] = self.inbox.rate_dropped
             values['inbox dropped: source queue full'] = self.inbox.dropped
+            values['inbox dropped: superseded by a newer packet'] = self.inbox.superseded
             values['inbox queued'] = self.inbox.size
         values.update(delays)
         values.update(self.fault_values())

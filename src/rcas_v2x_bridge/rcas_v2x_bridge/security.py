@@ -456,6 +456,27 @@ class Verifier:
     store: TrustStore
     max_tickets: int = 2000
     tickets: OrderedDict = field(default_factory=OrderedDict)
+    by_raw: dict = field(default_factory=dict)          # a ticket's COER bytes -> the ticket
+    ticket_sizes: set = field(default_factory=set)
+
+    def _verify_digest_signed(self, data: bytes, now_s: float, payload: bytes, psid: int, gen_us: int,
+                              digest: bytes, _end: int, signer_len: int = 9) -> Secured:
+        cert = self.tickets.get(digest)
+        if cert is None:
+            raise SecurityError('signer certificate unknown', digest.hex())
+        if not cert.start_s <= now_s <= cert.end_s:
+            raise SecurityError('certificate outside its validity period',
+                                f'{cert.name}: {cert.start_s:.0f}..{cert.end_s:.0f}, now {now_s:.0f}')
+        if psid not in cert.app_permissions:
+            raise SecurityError('certificate does not permit this PSID', f'psid {psid}')
+        sig = data[-66:]
+        kind = 'ecdsaNistP256Signature' if sig[0] == 0x80 else 'ecdsaBrainpoolP256r1Signature'
+        signature = (kind, {'rSig': ('x-only', sig[2:34]), 'sSig': sig[34:66]})
+        tbs_bytes = data[3:len(data) - 66 - signer_len]
+        _check_signature(cert.public_key, signature,
+                         hashlib.sha256(tbs_bytes).digest() + hashlib.sha256(cert.raw).digest())
+        self.tickets.move_to_end(digest)
+        return Secured(payload, psid, unix_s_from_time64(gen_us), cert, digest)
 
     def parse(self, data: bytes) -> tuple[dict, bytes]:
         try:
@@ -471,6 +492,18 @@ class Verifier:
             SecurityError: unsigned, malformed, unknown or untrusted signer, invalid
                 signature, certificate outside validity or without the PSID.
         """
+        fast = _digest_signed(data)
+        if fast is not None:
+            return self._verify_digest_signed(data, now_s, *fast)
+        # a certificate we already hold, at the end before the signature: no decoding either
+        for size in self.ticket_sizes:
+            cert = self.by_raw.get(bytes(data[len(data) - 66 - size:len(data) - 66]))
+            if cert is not None:
+                fast = _digest_signed(data, 3 + size)
+                if fast is not None:
+                    payload, psid, gen_us, _, end = fast
+                    return self._verify_digest_signed(data, now_s, payload, psid, gen_us, cert.digest, end,
+                                                      3 + size)
         v, _ = self.parse(data)
         kind, content = v['content']
         if kind == 'unsecuredData':
@@ -522,11 +555,51 @@ class Verifier:
                          hashlib.sha256(tbs_bytes).digest() + hashlib.sha256(cert.raw).digest())
         self.tickets[digest] = cert
         self.tickets.move_to_end(digest)
+        self.by_raw[cert.raw] = cert
+        self.ticket_sizes.add(len(cert.raw))
         while len(self.tickets) > self.max_tickets:
-            self.tickets.popitem(last=False)
+            _, old = self.tickets.popitem(last=False)
+            self.by_raw.pop(old.raw, None)
         gen = header.get('generationTime')
         return Secured(inner, psid, unix_s_from_time64(gen) if gen is not None else math.nan,
                        cert, digest, requested)
+
+
+def _digest_signed(data: bytes, signer_len: int = 9) -> tuple[bytes, int, int, bytes, int] | None:
+    """The common shape of a signed CAM/DENM, read straight from its COER bytes:
+    (payload, psid, generationTime in us, digest or b'', payload end), or None for any other
+    shape (then pycrate decodes it). Layout: 03 81 00 (version, signedData, sha256), 40
+    (payload: data only), 03 80 L payload (unsecuredData), 40 (headerInfo: generationTime
+    only) 01 psid, 8 bytes generationTime, the signer (80 + an 8-byte digest, or with
+    ``signer_len`` another length: 81 01 01 + a certificate the caller recognises), then a
+    66-byte P-256 or brainpool signature (r as its x coordinate: x-only or compressed)."""
+    if data[:3] != b'\x03\x81\x00' or data[3:6] != b'\x40\x03\x80' or len(data) < 100:
+        return None
+    n = data[6]
+    if n < 0x80:
+        start, length = 7, n
+    elif n == 0x81:
+        start, length = 8, data[7]
+    elif n == 0x82:
+        start, length = 9, int.from_bytes(data[7:9], 'big')
+    else:
+        return None
+    end = start + length
+    tail = data[end:]
+    if len(tail) != 1 + 2 + 8 + signer_len + 66 or tail[0] != 0x40 or tail[1] != 1:
+        return None
+    sig = 11 + signer_len
+    if tail[sig] not in (0x80, 0x81) or tail[sig + 1] not in (0x80, 0x82, 0x83):   # r: x-only or compressed
+        return None
+    if signer_len == 9:
+        if tail[11] != 0x80:
+            return None
+        digest = bytes(tail[12:20])
+    elif tail[11:14] != b'\x81\x01\x01':
+        return None
+    else:
+        digest = b''
+    return (bytes(data[start:end]), tail[2], int.from_bytes(tail[3:11], 'big'), digest, end)
 
 
 def unverified(data: bytes) -> Secured:

@@ -225,15 +225,50 @@ def test_fair_inbox_keeps_every_station_coming_under_a_flood(world):
         while (item := box.take()) is not None:
             taken.append(item[1])
     assert [d for d in taken if d in real] == real       # every real CAM came through, in order
-    # the flood: the burst, then 20 per second, the rest dropped before any decoding
-    assert sum(1 for d in taken if d == flood) == pytest.approx(5 + 20 * 1.0, abs=4)
-    assert box.rate_dropped + box.dropped == 10_000 - sum(1 for d in taken if d == flood)
+    # the flood: the burst, then 20 per second pass the bucket, the rest is dropped before
+    # any decoding; of what passes, each turn takes the newest
+    flood_taken = sum(1 for d in taken if d == flood)
+    assert flood_taken == 10
+    assert box.rate_dropped + box.dropped + box.superseded == 10_000 - flood_taken
+    assert 10_000 - box.rate_dropped == pytest.approx(5 + 20 * 1.0, abs=4)
     assert box.rate_dropped > 9900
-    # a burst beyond the queue drops its oldest
+    # a burst beyond the queue drops its oldest; a turn takes the newest and drops the rest
     box = FairInbox(per_source=4, burst=10.0)
     for j in range(8):
         box.put(real[j], T)
-    assert box.dropped == 4 and [box.take()[1] for _ in range(4)] == real[4:8]
+    assert box.dropped == 4 and box.take()[1] == real[7] and box.superseded == 3 and box.take() is None
+    # a station's DENM is not superseded by its CAM
+    denm = DenmFields(7, 7, 3, timestamp_its_ms(T), timestamp_its_ms(T), 49.82, 18.25, 11,
+                      validity_duration_s=2.0, transmission_interval_s=0.5, cause_code=97, sub_cause_code=1)
+    box.put(denm_packet(denm, source_vector(7, 11, T, 49.82, 18.25, 10.0, 0.0), 1, 500, signer(7), T), T + 1)
+    box.put(real[9], T + 1)
+    assert {len(box.take()[1]) > 0 for _ in range(2)} == {True} and box.superseded == 3
+
+
+def test_a_certificate_is_not_superseded_by_a_digest(world):
+    _, signer = world
+    s = signer(7)
+    box = FairInbox(per_source=4, burst=10.0)
+    packets = [cam_packet(cam(7, T + 0.1 * k), T + 0.1 * k, s) for k in range(3)]   # certificate, digests
+    assert len(packets[0]) > len(packets[1]) + 100
+    for p in packets:
+        box.put(p, T)
+    assert box.take()[1] == packets[0] and box.take()[1] == packets[2] and box.take() is None
+    assert box.superseded == 1
+
+
+def test_under_a_full_channel_the_nearest_stations_go_first(world):
+    _, signer = world
+    box = FairInbox(per_source=4, own_position=(49.82, 18.25))
+    far = [cam_packet(cam(100 + i, T, lat=49.82 + 0.009), T, signer(100 + i)) for i in range(20)]   # 1 km
+    near = cam_packet(cam(7, T, lat=49.8203), T, signer(7))                                         # 33 m
+    for p in far:
+        box.put(p, T)
+    box.put(near, T + 0.01)
+    assert box.take(T + 0.02)[1] == near
+    # a far station that waited long enough gets its turn before a fresh near one
+    box.put(near, T + 0.99)
+    assert box.take(T + 1.0)[1] in far          # 1 km less 1 s x 1000 m/s < 33 m less 10 m
 
 
 def test_config_refuses_unknown_modes():

@@ -106,6 +106,47 @@ def test_brainpool_tickets_verify(test_pki):
     assert got.signer.digest == bp.certificate.digest
 
 
+def test_the_fast_digest_path_reads_what_pycrate_reads(test_pki):
+    """Digest-signed packets of the common shape are read from their bytes; any other shape,
+    and any changed byte, goes the slow way or fails the same."""
+    from rcas_v2x_bridge.security import _digest_signed
+    for kind in ('', 'brainpool'):
+        me = test_pki.ticket(1001, kind)
+        v = Verifier(test_pki.store)
+        v.verify(sign(PAYLOAD, PSID_CA, T, me, True), T)
+        for payload in (PAYLOAD, bytes(200), bytes(300)):          # 1-, 2- and 3-byte lengths
+            data = sign(payload, PSID_CA, T + 0.123456, me, False)
+            fast = _digest_signed(data)
+            assert fast is not None and fast[0] == payload and fast[1] == 36
+            slow = unverified(data)
+            got = v.verify(data, T)
+            assert (got.payload, got.psid, got.signer_digest) == (slow.payload, slow.psid, me.certificate.digest)
+            assert got.generation_time_s == pytest.approx(slow.generation_time_s, abs=1e-9)
+        # a known ticket in full: read from the bytes too, and a changed byte still fails
+        full = sign(PAYLOAD, PSID_CA, T + 0.2, me, True)
+        assert _digest_signed(full, 3 + len(me.certificate.raw)) is not None
+        got = v.verify(full, T)
+        assert got.payload == PAYLOAD and got.signer.digest == me.certificate.digest
+        bad = bytearray(full)
+        bad[-40] ^= 1
+        with pytest.raises(SecurityError, match='signature invalid'):
+            v.verify(bytes(bad), T)
+    # a request rides in the header: not the common shape, the slow path reads it
+    assert _digest_signed(sign(PAYLOAD, PSID_CA, T, me, False, (b'abc',))) is None
+    assert _digest_signed(sign(PAYLOAD, PSID_CA, T, me, True)) is None
+
+
+@pytest.mark.skipif(not CAPTURES.exists(), reason='../shared/data/v2x-captures is absent')
+def test_the_fast_path_reads_the_real_digest_signed_captures():
+    from rcas_v2x_bridge.security import _digest_signed
+    packets = [gn for _, gn in gn_packets(CAPTURES / 'scapy_CAM_Recording.pcap') if isinstance(gn, bytes)]
+    digests = [gn for gn in packets if unverified(gn[4:]).signer_digest]
+    assert len(digests) == 7
+    for gn in digests:
+        fast, slow = _digest_signed(gn[4:]), unverified(gn[4:])
+        assert fast is not None and (fast[0], fast[1], fast[3]) == (slow.payload, slow.psid, slow.signer_digest)
+
+
 def test_signer_sends_the_certificate_once_a_second_and_on_request(test_pki):
     s = Signer(test_pki.ticket(1001))
     full = [len(s.sign(PAYLOAD, PSID_CA, T + 0.1 * k)) > 200 for k in range(25)]
