@@ -4,6 +4,8 @@ bridge says that it is flooded (:mod:`rcas_bringup.radio_flood`)."""
 
 from __future__ import annotations
 
+import pytest
+
 from rcas_bringup.radio_flood import FLOOD_STATION, REAL_STATION, run
 
 
@@ -25,3 +27,18 @@ def test_ten_thousand_cams_per_second_from_one_station():
     # CAMs heard back) is dropped on arrival, before any decoding
     assert r.packets_read > 0.8 * r.sent and r.packets_read - r.rate_dropped < 40 * (r.seconds + 3)
     assert r.flood_reported and r.diagnostic_level >= 1    # WARN, saying why
+
+
+def test_the_driver_is_warned_of_the_real_tram_as_without_the_flood():
+    """My tram runs at 10 m/s towards the real tram standing 200 m ahead, once without and
+    once beside a 10 000 CAMs/s flood: the first warning comes at the same gap."""
+    runs = {mode: run(mode, seconds=16.0, approach_mps=10.0) for mode in ('none', 'one')}
+    for mode, r in runs.items():
+        w = r.first_warning
+        assert w is not None, mode
+        trigger = w.braking_distance_m + w.safety_margin_m + w.reaction_distance_m + w.lookahead_distance_m
+        print(f'{mode}: warned at a gap of {w.gap_m:.1f} m (trigger {trigger:.1f} m, margin {w.margin_m:.1f} m); '
+              f'states {r.state_hz:.1f} Hz')
+        assert -2.0 <= w.margin_m <= 0.0 and w.gap_m > w.braking_distance_m + w.reaction_distance_m
+        assert r.state_hz >= 9.5 and FLOOD_STATION not in r.warned_about
+    assert runs['one'].first_warning.gap_m == pytest.approx(runs['none'].first_warning.gap_m, abs=2.0)

@@ -4,13 +4,15 @@ One tram's graph runs in this process, live (wall clock), with its bridge on a p
 UDP multicast port; a probe gives it the GNSS fixes of a tram standing on the depot
 track and records its outputs. Another process sends, on the same port, signed CAMs:
 
-* ``one``: ``rate`` CAMs per second from one station (fresh ones: a packet per
-  millisecond, each sent rate/1000 times in its millisecond);
+* ``one``: ``rate`` CAMs per second from one station 30 m beside the track (fresh ones:
+  a packet per millisecond, each sent rate/1000 times in its millisecond);
 * ``channel``: ``stations`` stations at 10 Hz each (a full channel: 300 x 10 Hz),
   placed 100-1000 m off the track;
 * ``none``: no flood (the baseline);
 
-and, in every mode, the 10 Hz CAMs of a real tram standing 60 m ahead on my track.
+and, in every mode, the 10 Hz CAMs of a real tram standing 60 m ahead on my track (with
+``approach_mps``, 200 m ahead, and my tram runs towards it at that speed from the
+flood's start: the driver must be warned of it as without the flood).
 All of it is signed with the test PKI ahead of the run (signing is slower than the
 flood) and stamped with the time it is sent.
 
@@ -62,7 +64,9 @@ SENDER = textwrap.dedent('''
     start = time.time() + 0.5 + sign_s
     if mode == 'one':
         flooder = Signer(pki.ticket(%(flood)d))
-        packets = [cam_packet(cam(%(flood)d, start + 1e-3 * k), start + 1e-3 * k, flooder) for k in range(int(seconds * 1000))]
+        # beside the track (30 m north): a valid-looking tram, never in my way
+        packets = [cam_packet(cam(%(flood)d, start + 1e-3 * k, 30.0 / 111195.0), start + 1e-3 * k, flooder)
+                   for k in range(int(seconds * 1000))]
         copies = max(rate // 1000, 1)
         plan = [(1e-3 * k + 1e-3 * j / copies, p) for k, p in enumerate(packets) for j in range(copies)]
     elif mode == 'channel':
@@ -129,6 +133,7 @@ class FloodRun:
     flood_reported: bool           # /diagnostics said "radio flood"
     diagnostic_level: int          # worst level of the bridge's status during the flood
     cpu_share: float               # this process (the whole graph) over the window, 1.0 = one core
+    first_warning: CollisionWarning | None = None   # the first WARNING about the real tram
     counts: dict = field(default_factory=dict)
 
 
@@ -143,14 +148,22 @@ def _fix(probe: Node, pub, lat: float, lon: float) -> None:
 
 
 def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: int = 300,
-        port: int | None = None) -> FloodRun:
+        port: int | None = None, approach_mps: float = 0.0) -> FloodRun:
     """Flood one tram's live graph and measure it."""
     if mode not in MODES:
         raise ValueError(f'mode {mode!r} is not one of {MODES}')
     port = port or 18947 + (os.getpid() % 500)
     track = TrackMap.from_geojson_file(default_map_path())
-    me = track.point_at('depot_1', 300.0)
-    ahead = track.point_at('depot_1', 360.0)
+    start_s = 300.0 if approach_mps <= 0 else 200.0
+    ahead = track.point_at('depot_1', start_s + (60.0 if approach_mps <= 0 else 200.0))
+    moving_from: list[float] = []           # wall time my tram starts (the flood's start)
+
+    def my_position() -> tuple[float, float]:
+        s_m = start_s
+        if moving_from:
+            s_m = min(start_s + approach_mps * (time.time() - moving_from[0]), start_s + 400.0)
+        p = track.point_at('depot_1', s_m)
+        return p.latitude_deg, p.longitude_deg
     overrides = {'v2x_bridge': ['radio:=udp', f'radio_port:={port}', 'security:=strict']}
     got: dict[str, list] = {'state': [], 'warning': [], 'cam': [], 'diag': []}
     with graph_in_process(NS, None, False, overrides, ros.private_domain_id()) as (context, executor, nodes):
@@ -158,10 +171,10 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         stamp = lambda key: lambda m: got[key].append((time.time(), m))  # noqa: E731
         probe.create_subscription(TramState, f'{NS}/state', stamp('state'), ros.STATE_QOS)
         probe.create_subscription(CollisionWarning, f'{NS}/collision/warning', stamp('warning'), ros.STATE_QOS)
-        probe.create_subscription(Cam, f'{NS}/v2x/cam_received', stamp('cam'), ros.STATE_QOS)
+        probe.create_subscription(Cam, f'{NS}/v2x/cam_received', stamp('cam'), ros.CAM_QOS)
         probe.create_subscription(DiagnosticArray, '/diagnostics', stamp('diag'), 10)
         fixes = probe.create_publisher(NavSatFix, f'{NS}/gnss/fix', ros.SENSOR_QOS)
-        probe.create_timer(0.1, lambda: _fix(probe, fixes, me.latitude_deg, me.longitude_deg))
+        probe.create_timer(0.1, lambda: _fix(probe, fixes, *my_position()))
         executor.add_node(probe)
 
         def spin(duration: float) -> None:
@@ -183,6 +196,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
             sender.kill()
             raise RuntimeError('the flood sender did not start')
         t0 = time.time()
+        moving_from.append(t0)
         cpu0 = time.process_time()
         spin(seconds)
         cpu1, t1 = time.process_time(), time.time()
@@ -201,6 +215,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
     delays = sorted(t - ros.to_sec(c.header.stamp) for t, c in got['cam']
                     if c.station_id == REAL_STATION and lo <= t < hi)
     radio = [s for t, d in got['diag'] if lo <= t < hi + 1.0 for s in d.status if s.name.endswith('v2x_bridge: radio')]
+    warned = [w for _, w in got['warning'] if w.level == w.LEVEL_WARNING and w.other_station_id == REAL_STATION]
     pick = lambda q: delays[min(int(q * len(delays)), len(delays) - 1)] if delays else math.nan  # noqa: E731
     return FloodRun(
         mode=mode, seconds=seconds, sent=sent, real_sent=real_sent,
@@ -215,4 +230,4 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         superseded=inbox.superseded,
         flood_reported=any('radio flood' in s.message for s in radio),
         diagnostic_level=max((s.level[0] if isinstance(s.level, bytes) else int(s.level) for s in radio), default=0),
-        cpu_share=(cpu1 - cpu0) / (t1 - t0), counts=counts)
+        cpu_share=(cpu1 - cpu0) / (t1 - t0), first_warning=warned[0] if warned else None, counts=counts)

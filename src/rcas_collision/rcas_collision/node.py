@@ -11,7 +11,7 @@ Publishes:   collision/warning   rcas_msgs/CollisionWarning, one per prediction
 from __future__ import annotations
 
 import math
-from collections import Counter, OrderedDict
+from collections import Counter, OrderedDict, deque
 
 import numpy as np
 
@@ -36,6 +36,7 @@ from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRe
 
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
 UNKNOWN_SPEED_STD_MPS = 0.5
+LATE_CAM_S = 0.5
 OFF_TRACK_M = 50.0              # a tram farther from every track (inside the map) misbehaves
 
 
@@ -85,6 +86,7 @@ class CollisionNode(ros.GuardedNode):
         self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
         self.pending: OrderedDict[tuple[int, int], BrakingPrediction] = OrderedDict()
         self.others: dict[int, Other] = {}
+        self.late_cams: deque[float] = deque(maxlen=10_000)
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
         self.warning_active = False
@@ -94,7 +96,7 @@ class CollisionNode(ros.GuardedNode):
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction,
                                  ros.STATE_QOS)
-        self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.STATE_QOS)
+        self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.CAM_QOS)
         # stations whose DENM says they brake -> until when (reference time + validity)
         self.braking_until: dict[int, float] = {}
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
@@ -114,6 +116,11 @@ class CollisionNode(ros.GuardedNode):
         # CAM confidences are 95 % bounds (2 sigma); unavailable: a plain GNSS receiver's.
         pos_std = cam.position_confidence_m / 2 if math.isfinite(cam.position_confidence_m) else UNKNOWN_POSITION_STD_M
         speed_std = cam.speed_confidence_mps / 2 if math.isfinite(cam.speed_confidence_mps) else UNKNOWN_SPEED_STD_MPS
+        age = self.get_clock().now().nanoseconds * 1e-9 - ros.to_sec(cam.header.stamp)
+        if age > LATE_CAM_S:
+            # generation to here: radio, bridge and this node's queue (a full channel)
+            self.counts['CAMs older than 0.5 s on arrival'] += 1
+            self.late_cams.append(self.get_clock().now().nanoseconds * 1e-9)
         flag = cam.misbehaviour
         if cam.station_type == Cam.STATION_TYPE_TRAM:
             # a tram is on a track: one well inside my map yet far from every track is not
@@ -251,7 +258,13 @@ class CollisionNode(ros.GuardedNode):
         else:
             level = DiagnosticStatus.WARN if d.level == LEVEL_WARNING else DiagnosticStatus.OK
             text = d.status or f'level {d.level}, gap {d.gap_m:.1f} m to station {d.other_station_id}'
-        fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        late = sum(1 for t in self.late_cams if now - t <= 1.0)
+        if late and level == DiagnosticStatus.OK:
+            level = DiagnosticStatus.WARN
+        if late:
+            text = f'{late} CAMs older than {LATE_CAM_S} s on arrival in the last second; ' + text
+        fault = self.fault(now)
         if fault is not None:
             level, text = DiagnosticStatus.ERROR, f'degraded: internal error: {fault}'
         values = dict(sorted(self.counts.items()))

@@ -32,6 +32,12 @@ SENSOR_QOS = qos_profile_sensor_data
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+# Other stations' CAMs from the bridge: reliable, and deep enough for a burst of a few
+# hundred; under a full channel (3 000/s) the oldest go first, so a subscriber that falls
+# behind reads fresh CAMs (every tram's latest counts), not a second-old backlog.
+CAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 # The simulated radio: lossy like the air; a deeper queue for bursts of CAMs.
 RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,

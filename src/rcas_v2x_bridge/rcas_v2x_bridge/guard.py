@@ -425,7 +425,8 @@ class FairInbox:
     superseded: int = 0
     size: int = 0
     own_position: tuple[float, float] | None = None    # set by the bridge from its estimate
-    age_priority_m_per_s: float = 1000.0
+    age_priority_m_per_s: float = 50.0
+    max_age_priority_s: float = 2.0
     unknown_distance_m: float = 5000.0
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -460,9 +461,10 @@ class FairInbox:
         """The newest packet of the source whose turn it is (older ones of it are superseded).
 
         Without ``own_position`` sources take turns round-robin. With it, the nearest
-        source goes first, less ``age_priority_m_per_s`` per second its packet has waited,
-        so under a full channel the trams that can matter keep their CAM rate and far ones
-        still get a turn.
+        source goes first, less ``age_priority_m_per_s`` per second its packet has waited
+        (for at most ``max_age_priority_s``): under a full channel the trams near me keep
+        their CAM rate, a station a little farther that waited gets its turn, and far ones
+        take what is left (they cannot matter before they come near).
         """
         with self.lock:
             if not self.queues:
@@ -476,7 +478,7 @@ class FairInbox:
                 for k, q in self.queues.items():
                     wall, _data, pos = q[0]
                     d = (distance_m(lat0, lon0, pos[0], pos[1]) if pos is not None else self.unknown_distance_m)
-                    score = d - self.age_priority_m_per_s * (now_wall_s - wall)
+                    score = d - self.age_priority_m_per_s * min(now_wall_s - wall, self.max_age_priority_s)
                     if score < best:
                         best, key = score, k
             q = self.queues.pop(key)

@@ -147,7 +147,7 @@ class V2xBridgeNode(ros.GuardedNode):
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
         self.inbox_dropped_before = 0
 
-        self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.STATE_QOS)
+        self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.CAM_QOS)
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)

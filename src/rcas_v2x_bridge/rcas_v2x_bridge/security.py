@@ -478,13 +478,6 @@ class Verifier:
         self.tickets.move_to_end(digest)
         return Secured(payload, psid, unix_s_from_time64(gen_us), cert, digest)
 
-    def parse(self, data: bytes) -> tuple[dict, bytes]:
-        try:
-            _DATA.from_oer(data)
-            return _DATA.get_val(), data
-        except Exception as exc:  # pycrate raises its own error types
-            raise SecurityError('malformed IEEE 1609.2 wrapper', str(exc)) from exc
-
     def verify(self, data: bytes, now_s: float) -> Secured:
         """Check a secured packet (the bytes after the GN basic header).
 
@@ -504,17 +497,11 @@ class Verifier:
                     payload, psid, gen_us, _, end = fast
                     return self._verify_digest_signed(data, now_s, payload, psid, gen_us, cert.digest, end,
                                                       3 + size)
-        v, _ = self.parse(data)
-        kind, content = v['content']
-        if kind == 'unsecuredData':
+        parts = _parts(data)
+        if isinstance(parts, bytes):
             raise SecurityError('unsigned')
-        if kind != 'signedData':
-            raise SecurityError('IEEE 1609.2 content is neither signed nor unsecured', kind)
+        content, inner, header = parts
         tbs = content['tbsData']
-        inner_kind, inner = tbs['payload'].get('data', {}).get('content', ('none', b''))
-        if inner_kind != 'unsecuredData':
-            raise SecurityError('IEEE 1609.2 signed payload carries no GN packet', inner_kind)
-        header = tbs['headerInfo']
         psid = header.get('psid')
         requested = tuple(header.get('inlineP2pcdRequest', ()))
         signer_kind, signer_value = content['signer']
@@ -602,24 +589,33 @@ def _digest_signed(data: bytes, signer_len: int = 9) -> tuple[bytes, int, int, b
     return (bytes(data[start:end]), tail[2], int.from_bytes(tail[3:11], 'big'), digest, end)
 
 
-def unverified(data: bytes) -> Secured:
-    """The payload and header of a secured packet without any check (security off, and the
-    permissive mode's fallback). Raises SecurityError only when it cannot be parsed."""
+def _parts(data: bytes) -> bytes | tuple[dict, bytes, dict]:
+    """An Ieee1609Dot2Data decoded by pycrate: the payload when unsecured, else (the
+    signedData content, its payload, its headerInfo). Raises SecurityError when it is
+    neither or cannot be parsed."""
     try:
         _DATA.from_oer(data)
         v = _DATA.get_val()
-    except Exception as exc:
+    except Exception as exc:  # pycrate raises its own error types
         raise SecurityError('malformed IEEE 1609.2 wrapper', str(exc)) from exc
     kind, content = v['content']
     if kind == 'unsecuredData':
-        return Secured(content, -1, math.nan, None, b'')
+        return content
     if kind != 'signedData':
         raise SecurityError('IEEE 1609.2 content is neither signed nor unsecured', kind)
-    tbs = content['tbsData']
-    inner_kind, inner = tbs['payload'].get('data', {}).get('content', ('none', b''))
+    inner_kind, inner = content['tbsData']['payload'].get('data', {}).get('content', ('none', b''))
     if inner_kind != 'unsecuredData':
         raise SecurityError('IEEE 1609.2 signed payload carries no GN packet', inner_kind)
-    header = tbs['headerInfo']
+    return content, inner, content['tbsData']['headerInfo']
+
+
+def unverified(data: bytes) -> Secured:
+    """The payload and header of a secured packet without any check (security off, and the
+    permissive mode's fallback). Raises SecurityError only when it cannot be parsed."""
+    parts = _parts(data)
+    if isinstance(parts, bytes):
+        return Secured(parts, -1, math.nan, None, b'')
+    content, inner, header = parts
     gen = header.get('generationTime')
     signer_kind, signer_value = content['signer']
     digest = signer_value if signer_kind == 'digest' else b''

@@ -264,11 +264,14 @@ def test_under_a_full_channel_the_nearest_stations_go_first(world):
     near = cam_packet(cam(7, T, lat=49.8203), T, signer(7))                                         # 33 m
     for p in far:
         box.put(p, T)
-    box.put(near, T + 0.01)
-    assert box.take(T + 0.02)[1] == near
-    # a far station that waited long enough gets its turn before a fresh near one
+    box.put(near, T + 0.9)
+    assert box.take(T + 1.0)[1] == near            # however long the far ones waited
+    # a station a little farther that waited gets its turn before a fresh nearer one
+    box = FairInbox(per_source=4, own_position=(49.82, 18.25))
+    farther = cam_packet(cam(8, T, lat=49.82072), T, signer(8))                                    # 80 m
+    box.put(farther, T)
     box.put(near, T + 0.99)
-    assert box.take(T + 1.0)[1] in far          # 1 km less 1 s x 1000 m/s < 33 m less 10 m
+    assert box.take(T + 1.0)[1] == farther        # 80 m less 1 s x 50 m/s < 33 m less 0.5 m
 
 
 def test_config_refuses_unknown_modes():

@@ -4,6 +4,7 @@ multicast on loopback, with real DDS for the ROS side."""
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -32,6 +33,28 @@ def keep_publishing(node, pub, lat, lon, v):
     from an estimate older than own_state_timeout_s."""
     pub.publish(state(node, lat, lon, v))
     node.create_timer(0.1, lambda: pub.publish(state(node, lat, lon, v)))
+
+
+@contextmanager
+def bridge_on_the_air(*params: Parameter):
+    """One bridge (station 2, /tram_b, the DDS radio) and a probe that publishes frames on
+    the air and collects the CAMs the bridge delivers: (executor, bridge, air, delivered)."""
+    with ros_context() as ctx:
+        b = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=[
+            Parameter('station_id', value=2), Parameter('radio', value='dds'), *params])
+        probe = Node('probe', context=ctx)
+        got: list[Cam] = []
+        probe.create_subscription(Cam, '/tram_b/v2x/cam_received', got.append, ros.STATE_QOS)
+        air = probe.create_publisher(RadioFrame, ros.RADIO_FRAME_TOPIC, ros.RADIO_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (b, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: air.get_subscription_count() >= 1)
+        try:
+            yield ex, b, air, got
+        finally:
+            for n in (b, probe):
+                n.destroy_node()
 
 
 def radio_params(radio: str, tmp_path, name: str) -> list[Parameter]:
@@ -99,17 +122,7 @@ def test_cams_and_denms_between_two_trams(radio, tmp_path):
 
 
 def test_malformed_frames_on_the_air_are_rejected_counted_and_not_published():
-    with ros_context() as ctx:
-        b = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=[
-            Parameter('station_id', value=2), Parameter('radio', value='dds')])
-        probe = Node('probe', context=ctx)
-        got = []
-        probe.create_subscription(Cam, '/tram_b/v2x/cam_received', got.append, ros.STATE_QOS)
-        air = probe.create_publisher(RadioFrame, ros.RADIO_FRAME_TOPIC, ros.RADIO_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        for n in (b, probe):
-            ex.add_node(n)
-        assert spin_until(ex, lambda: air.get_subscription_count() >= 1)
+    with bridge_on_the_air() as (ex, b, air, got):
         for data in (b'', b'\x01\x00', bytes(60), b'\x11\x00\x05\x01' + bytes(8)):
             air.publish(RadioFrame(data=data))
         assert spin_until(ex, lambda: sum(v for k, v in b.counts.items() if 'rejected' in k) == 4)
@@ -118,8 +131,6 @@ def test_malformed_frames_on_the_air_are_rejected_counted_and_not_published():
         assert b.counts['packet rejected: GN header type not supported'] == 1
         ex.spin_once(timeout_sec=0.1)
         assert got == []
-        for n in (b, probe):
-            n.destroy_node()
 
 
 def test_denm_is_not_delivered_outside_its_destination_area():
@@ -225,3 +236,23 @@ def test_no_cam_or_denm_from_a_stale_or_invalid_own_estimate():
         assert len(air) == 1 and a.counts['CAM withheld: own estimate not valid'] >= 1
         for n in (a, probe):
             n.destroy_node()
+
+
+@pytest.mark.parametrize('mode, published, security', [
+    ('strict', False, None), ('permissive', True, Cam.SECURITY_UNVERIFIED), ('off', True, Cam.SECURITY_OFF)])
+def test_an_unsigned_cam_in_each_security_mode(mode, published, security):
+    from rcas_v2x_bridge.cam_codec import CamFields
+    from rcas_v2x_bridge.its import generation_delta_time
+    from rcas_v2x_bridge.station import cam_packet
+    with bridge_on_the_air(Parameter('security', value=mode)) as (ex, b, air, got):
+        t = b.now_s()
+        cam = CamFields(7, 11, generation_delta_time(t), 49.82, 18.25, position_confidence_m=1.0, heading_deg=72.0,
+                        speed_mps=5.0, vehicle_length_m=31.4, vehicle_width_m=2.4, longitudinal_acceleration_mps2=0.0)
+        air.publish(RadioFrame(data=cam_packet(cam, t)))
+        if published:
+            assert spin_until(ex, lambda: got)
+            assert got[0].station_id == 7 and got[0].security == security
+        else:
+            assert spin_until(ex, lambda: b.counts['packet rejected: unsigned'] == 1)
+            ex.spin_once(timeout_sec=0.1)
+            assert got == []
