@@ -38,6 +38,8 @@ def default_tram_type_file() -> Path:
     return share_file('rcas_braking', 'config/varioLF.yaml')
 
 
+STANDING_SIGMAS = 3.0   # a speed this many sigma of the estimate below zero is standing
+
 class BrakingNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__('braking', **kwargs)
@@ -128,8 +130,10 @@ class BrakingNode(ros.GuardedNode):
             self.pub.publish(out)
             return
         try:
-            # The estimate dips slightly below 0 at standstill: that is a stopped tram.
-            v0 = 0.0 if -0.5 < state.speed_mps < 0.0 else state.speed_mps
+            # The estimate dips below 0 at standstill: within its noise (3 sigma, at least
+            # 0.5 m/s) that is a standing tram, not a question the model cannot answer.
+            speed_std = math.sqrt(max(state.covariance[4], 0.0)) if math.isfinite(state.covariance[4]) else 0.0
+            v0 = 0.0 if -max(0.5, STANDING_SIGMAS * speed_std) < state.speed_mps < 0.0 else state.speed_mps
             profile = self.grade_profile(state)
             torque0 = 0.0
             if self.torque_mode == 'from_acceleration' and math.isfinite(state.acceleration_mps2):
@@ -137,7 +141,6 @@ class BrakingNode(ros.GuardedNode):
                                              profile.grades[0])
             traj = predict_braking(v0, self.tram, self.adhesion, profile, torque0,
                                    sample_dt=self.output_step)
-            speed_std = math.sqrt(max(state.covariance[4], 0.0)) if math.isfinite(state.covariance[4]) else 0.0
             upper = upper_stopping_distance(v0, speed_std, self.tram, self.adhesion, profile, torque0,
                                             self.bound)
         except BrakingError as exc:

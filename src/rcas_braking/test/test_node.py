@@ -16,10 +16,11 @@ from rcas_common.testing import ros_context, spin_until
 from rcas_msgs.msg import BrakingPrediction, TramState
 
 
-def state(t, v, valid=True):
+def state(t, v, valid=True, speed_std=0.0):
     m = TramState()
     m.header.stamp = ros.to_stamp(t)
     m.speed_mps = v
+    m.covariance[4] = speed_std ** 2
     m.valid = valid
     m.status = '' if valid else 'no GNSS fix yet'
     return m
@@ -99,3 +100,25 @@ def test_grade_from_map_heights_upper_bound_and_torque_from_acceleration(tmp_pat
         assert pushing.stopping_distance_m > down.stopping_distance_m
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_a_speed_within_the_estimate_noise_below_zero_is_standing():
+    """Issue 11.6: -0.54 and -0.57 m/s were seen at a stop; -1.5 m/s with sigma 0.6 too."""
+    with ros_context() as ctx:
+        node = BrakingNode(context=ctx, namespace='/t_stand')
+        probe = Node('probe', context=ctx)
+        out = []
+        probe.create_subscription(BrakingPrediction, '/t_stand/braking/prediction', out.append, ros.STATE_QOS)
+        pub = probe.create_publisher(TramState, '/t_stand/state', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        for n in (node, probe):
+            ex.add_node(n)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        cases = [(-0.3, 0.0), (-0.57, 0.2), (-1.5, 0.6), (-1.5, 0.2)]
+        for i, (v, std) in enumerate(cases):
+            pub.publish(state(200.0 + 0.1 * i, v, speed_std=std))
+        assert spin_until(ex, lambda: len(out) == len(cases))
+        assert [p.valid for p in out] == [True, True, True, False]   # -1.5 with sigma 0.2: not noise
+        assert all(p.stopping_distance_m == 0.0 for p in out[:3])
+        for n in (node, probe):
+            n.destroy_node()

@@ -45,7 +45,7 @@
     max_lateral_m: 1.5
     cam_timeout_s: 3.0
     lookahead_s: 0.1            # one decision period (0: the paper's eq. 3 exactly)
-    stale_after_s: 1.5          # older CAMs are widened by max speed x age
+    stale_after_s: 1.5          # older CAMs are widened by what the tram can have done since
     warning_hold_s: 2.0
     release_margin_m: 3.0
 

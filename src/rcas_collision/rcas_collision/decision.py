@@ -64,7 +64,7 @@ class DecisionConfig:
     caution_time_s: float = 2.0
     max_lateral_m: float = 1.5
     lookahead_s: float = 0.1
-    stale_after_s: float = 1.5       # an older CAM is widened by max speed x age
+    stale_after_s: float = 1.5       # an older CAM is widened by what the tram could have done since
     lost_after_s: float = 3.0
     forget_after_s: float = 60.0     # ... until it could be anywhere
     max_tram_speed_mps: float = 80.0 / 3.6
@@ -72,12 +72,13 @@ class DecisionConfig:
     min_branch_probability: float = 0.9
     uncertainty_sigmas: float = 0.0
     emergency_braking_mps2: float = 2.5   # a tram's emergency brake (with track brakes), DENM-announced
+    max_traction_mps2: float = 1.5   # a tram's best acceleration (from standstill; less above it)
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
-                       'other_braking_mps2', 'emergency_braking_mps2'), DecisionError)
+                       'other_braking_mps2', 'emergency_braking_mps2', 'max_traction_mps2'), DecisionError)
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,41 @@ def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: floa
     return 1 if heading_difference_deg(other.heading_deg, track_heading) <= 90.0 else -1
 
 
+def least_travel_m(v0: float, braking_mps2: float, t: float) -> float:
+    """The shortest a tram at v0 can travel in t: braking at ``braking_mps2`` to a stop."""
+    v0 = max(v0, 0.0)
+    stop = v0 / braking_mps2
+    return v0 * v0 / (2.0 * braking_mps2) if t >= stop else v0 * t - 0.5 * braking_mps2 * t * t
+
+
+def most_travel_m(v0: float, accel_mps2: float, max_speed_mps: float, t: float) -> float:
+    """The farthest a tram at v0 can travel in t: accelerating at ``accel_mps2`` up to
+    ``max_speed_mps``."""
+    v0 = min(max(v0, 0.0), max_speed_mps)
+    t1 = (max_speed_mps - v0) / accel_mps2
+    if t <= t1:
+        return v0 * t + 0.5 * accel_mps2 * t * t
+    return v0 * t1 + 0.5 * accel_mps2 * t1 * t1 + max_speed_mps * (t - t1)
+
+
+def stale_widening_m(other: Other, rel: int, travel_m: float, age_s: float, config: DecisionConfig) -> float:
+    """How much nearer to me a tram can be than its last CAM, propagated, says.
+
+    What a tram can physically have done since (not line speed from a standstill): one
+    that drives my way may have braked at its emergency rate; one that comes towards me,
+    or whose direction is unknown, may have accelerated at its traction limit up to the
+    line speed. A fresh CAM (``stale_after_s``) is taken as it is.
+    """
+    if age_s <= config.stale_after_s:
+        return 0.0
+    most = most_travel_m(other.speed_mps, config.max_traction_mps2, config.max_tram_speed_mps, age_s)
+    if rel > 0:
+        return max(travel_m - least_travel_m(other.speed_mps, config.emergency_braking_mps2, age_s), 0.0)
+    if rel < 0:
+        return max(most - travel_m, 0.0)
+    return most
+
+
 def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
           horizon_m: float = 400.0, paths: list | None = None) -> Placed | None:
     """Where the other tram is relative to me on the track graph, or None when it cannot matter.
@@ -173,8 +209,6 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
     if not candidates:
         return None
     age = max(own.t - other.t, 0.0)
-    # A stale CAM: it may have come up to max speed x age closer; stay on the safe side.
-    widened = config.max_tram_speed_mps * age if age > config.stale_after_s else 0.0
     if paths is None:
         paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon_m)
     best: Placed | None = None
@@ -198,6 +232,8 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                         rel = 1 if other_dir == leg.direction else -1  # +1: drives my way
                         speed = rel * v_now
                         at += rel * travel
+                    # a stale CAM: stay on the safe side of what it can have done since
+                    widened = stale_widening_m(other, rel, travel, age, config)
                     ends = (at - other.length_m, at) if rel > 0 else (at, at + other.length_m) \
                         if rel < 0 else (at - other.length_m, at)
                     near = min(ends) - widened
@@ -221,6 +257,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                 my_tracks.setdefault(leg.track_id, (d0, leg, path))
                 d0 += leg.length_m
         reach = other.speed_mps * 20.0 + 50.0
+        widened = stale_widening_m(other, -1, other.speed_mps * age, age, config)   # towards the merge
         for its_path in track_map.paths_ahead(proj.track_id, proj.s_m, other_dir, reach):
             d_other = 0.0
             for k, leg in enumerate(its_path):

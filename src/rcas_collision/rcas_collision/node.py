@@ -51,7 +51,8 @@ class CollisionNode(ros.GuardedNode):
             'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
             'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost (degraded while it matters)',
                                                    0.5, 60.0)),
-            'stale_after_s': (1.5, ros.float_param('Older CAMs are widened by max speed x age', 0.1, 30.0)),
+            'stale_after_s': (1.5, ros.float_param(
+                'Older CAMs are widened by what the tram can have done since (brakes, traction)', 0.1, 30.0)),
             'max_tram_speed_mps': (80.0 / 3.6, ros.float_param('For widening stale CAMs', 1.0, 50.0)),
             'other_braking_mps2': (1.0, ros.float_param('Head-on: the other brakes this hard after t_r',
                                                         0.1, 5.0)),

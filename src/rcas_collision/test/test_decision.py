@@ -128,11 +128,32 @@ def test_lost_tram_that_matters_degrades_the_decision(depot):
     assert d.judged
 
 
-def test_stale_cam_is_widened_towards_me(depot):
+def test_a_stale_cam_is_widened_by_what_the_tram_can_have_done_since(depot):
+    """Issue 11.2: a late CAM of a standing tram used to move it max speed x age towards me
+    (44 m after 2 s); a tram can only have done what its brakes and traction allow."""
+    t = 102.5                                                     # the CAM is 2.5 s old
     fresh = decide(own(t=100.0), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
-    stale = decide(own(t=102.0), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
-    assert stale.gap_m == pytest.approx(fresh.gap_m - CFG.max_tram_speed_mps * 2.0, abs=0.01)
-    assert 'stale CAM' in stale.status
+    # standing, facing my way: it cannot have come nearer
+    stale = decide(own(t=t), 29.0, True, [other_at(depot, 600.0, t=100.0)], depot, CFG)
+    assert stale.gap_m == pytest.approx(fresh.gap_m, abs=0.01) and stale.status == ''
+    # driving my way at 10 m/s: at most it braked at 2.5 m/s^2 (20 m, not 25 m, in 2.5 s)
+    moving = decide(own(t=t), 29.0, True, [other_at(depot, 600.0, t=100.0, speed=10.0)], depot, CFG)
+    assert moving.gap_m == pytest.approx(fresh.gap_m + (10.0 * 2.5 - 0.5 * 2.5 * 2.5 ** 2), abs=0.01)
+    assert 'stale CAM: widened 8 m' in moving.status
+    # standing, heading unknown: it may have set off towards me at 1.5 m/s^2
+    unknown = decide(own(t=t), 29.0, True, [replace(other_at(depot, 600.0, t=100.0), heading_deg=math.nan)],
+                     depot, CFG)
+    assert unknown.gap_m == pytest.approx(fresh.gap_m - 0.5 * 1.5 * 2.5 ** 2, abs=0.01)
+
+
+def test_travel_bounds():
+    from rcas_collision.decision import least_travel_m, most_travel_m
+    assert least_travel_m(10.0, 2.5, 10.0) == pytest.approx(20.0)          # stopped after 4 s
+    assert least_travel_m(0.0, 2.5, 3.0) == 0.0
+    assert most_travel_m(0.0, 1.5, 22.2, 2.0) == pytest.approx(3.0)
+    t1 = 2.2 / 1.5                                                           # at line speed after t1
+    assert most_travel_m(20.0, 1.5, 22.2, 10.0) == pytest.approx(20.0 * t1 + 0.75 * t1 ** 2 + 22.2 * (10.0 - t1))
+    assert most_travel_m(22.2, 1.5, 22.2, 3.0) == pytest.approx(66.6)
 
 
 def test_standing_leader_is_exactly_eq3_with_a_real_braking_trajectory(depot):

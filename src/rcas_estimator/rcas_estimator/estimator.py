@@ -212,6 +212,7 @@ class TrackEstimator:
         """The fix as a measurement (here: s of the front and its variance), or why it cannot be used."""
         proj = self.map.project_xy(fix.x, fix.y, [self.track_id] if self.track_id else None)
         if proj.distance_m > self.config.max_offtrack_m:
+            self.nearest_rejected_m = proj.distance_m
             return f'fix {proj.distance_m:.0f} m off the track'
         if not self.track_id:
             self.track_id = proj.track_id
@@ -333,11 +334,22 @@ class TrackEstimator:
         return steps
 
     lost_reason = ''
+    nearest_rejected_m = math.nan     # distance to the track of the last fix refused as off it
 
     @property
     def no_estimate_reason(self) -> str:
-        """Why :meth:`estimate` gives None: no fix yet, or dead reckoning ended."""
-        return self.lost_reason or 'no GNSS fix yet'
+        """Why :meth:`estimate` gives None: dead reckoning ended, every fix so far refused
+        (saying why, and how far off the map they were), or no fix yet."""
+        if self.lost_reason:
+            return self.lost_reason
+        refused = {k[len(GNSS) + 2:]: n for k, n in self.rejected.items() if k.startswith(f'{GNSS}: ')}
+        if refused:
+            total = sum(refused.values())
+            reason = max(refused, key=refused.get)
+            where = (f'; nearest track {self.nearest_rejected_m:.0f} m away'
+                     if 'off' in reason and math.isfinite(self.nearest_rejected_m) else '')
+            return f'no estimate: {total} GNSS fixes received, all refused ({reason}{where})'
+        return 'no GNSS fix yet'
 
     def _tracking(self) -> bool:
         return self.state is not None

@@ -281,3 +281,20 @@ def test_no_sensor_stays_locked_out_by_the_gate():
     assert est.counters['gate re-examined: speed'] >= 1
     accepted = est.accepted['speed'] - est.rejected['speed: innovation beyond the chi-square gate']
     assert accepted > 0.6 * est.accepted['speed']
+
+
+@pytest.mark.parametrize('rule', ['multi_hypothesis', 'single_track'])
+def test_refused_fixes_are_said_not_hidden_as_no_fix_yet(depot, rule):
+    """Issue 11.7: 74-130 fixes received, all refused as off the map, said "no GNSS fix yet"."""
+    est = make_estimator(depot, EstimatorConfig(track_id='depot_1'), rule)
+    assert est.no_estimate_reason == 'no GNSS fix yet'
+    x, y, _ = depot.xy_at('depot_1', 500.0)
+    for k in range(80):                                    # 300 m beside the track
+        est.add_gnss(0.1 * k, *depot.to_latlon(x, y + 300.0))
+        est.process(0.1 * k)
+    assert est.estimate(8.0) is None
+    reason = est.no_estimate_reason
+    assert reason.startswith('no estimate: 80 GNSS fixes received, all refused (fix ')
+    assert 'off' in reason and 'nearest track' in reason
+    nearest = float(reason.split('nearest track ')[1].split(' m')[0])
+    assert 250.0 < nearest < 310.0
