@@ -36,9 +36,10 @@ import struct
 import threading
 from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from rcas_v2x_bridge.cam_codec import CodecError
-from rcas_v2x_bridge.its import timestamp_its_ms, unix_s_from_timestamp_its
+from rcas_v2x_bridge.its import east_north_m, timestamp_its_ms, unix_s_from_timestamp_its
 from rcas_v2x_bridge.security import (
     CAM_SSP_PUBLIC_TRANSPORT,
     Boxes,
@@ -51,7 +52,7 @@ from rcas_v2x_bridge.security import (
     ssp_allows,
     unverified,
 )
-from rcas_v2x_bridge.station import EARTH_RADIUS_M, OwnPacket, Received, receive
+from rcas_v2x_bridge.station import OwnPacket, Received, receive
 
 MODES = ('strict', 'permissive', 'off')
 MISBEHAVIOUR = 'misbehaviour: '
@@ -111,9 +112,7 @@ class _Station:
 
 
 def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
-    north = math.radians(lat2 - lat1) * EARTH_RADIUS_M
-    east = math.radians(lon2 - lon1) * EARTH_RADIUS_M * math.cos(math.radians(lat1))
-    return math.hypot(east, north)
+    return math.hypot(*east_north_m(lat1, lon1, lat2, lon2))
 
 
 def gn_time_s(timestamp_ms: int, now_unix_s: float) -> float:
@@ -355,48 +354,43 @@ def _common_header_offset(data: bytes) -> int | None:
     return 11 if n < 0x80 else 11 + (n & 0x7F)
 
 
-def source_key(data: bytes) -> bytes:
-    """The GN source address (48-bit MID) of a packet, read without decoding it (b'' when it
-    cannot be found: such packets share one queue). Unsecured: the long position vector
-    after the common header. Secured (COER SignedData with an unsecuredData payload): the
-    same, after the wrapper's fixed prefix and the payload's length."""
+class Peek(NamedTuple):
+    """What the GN headers say about a packet, read without decoding it."""
+
+    mid: bytes                                 # 48-bit source MID (b'': not found)
+    header_type: int                           # -1: not found
+    position: tuple[float, float] | None       # source (latitude, longitude)
+
+
+_NOWHERE = Peek(b'', -1, None)
+
+
+def peek(data: bytes) -> Peek:
+    """The source address, header type and source position of a GN packet in one look
+    (the reader thread's work per packet). Unsecured: the long position vector after the
+    common header. Secured (COER SignedData with an unsecuredData payload): the same, after
+    the wrapper's fixed prefix and the payload's length."""
     try:
         off = _common_header_offset(data)
         if off is None:
-            return b''
-        lpv = off + 8 + (0 if data[off + 1] == 0x50 else 4)
-        return bytes(data[lpv + 2:lpv + 8])
-    except IndexError:
-        return b''
-
-
-def source_position(data: bytes) -> tuple[float, float] | None:
-    """(latitude, longitude) of the GN source position vector, read without decoding."""
-    try:
-        off = _common_header_offset(data)
-        if off is None:
-            return None
-        lpv = off + 8 + (0 if data[off + 1] == 0x50 else 4)
+            return _NOWHERE
+        ht = data[off + 1]
+        lpv = off + 8 + (0 if ht == 0x50 else 4)
         lat, lon = struct.unpack_from('>ii', data, lpv + 12)
-        return lat * 1e-7, lon * 1e-7
+        return Peek(bytes(data[lpv + 2:lpv + 8]), ht, (lat * 1e-7, lon * 1e-7))
     except (IndexError, struct.error):
-        return None
+        return _NOWHERE
+
+
+def source_key(data: bytes) -> bytes:
+    """The GN source address (48-bit MID) of a packet, without decoding it (b'': not found)."""
+    return peek(data).mid
 
 
 def _digest_signer(data: bytes) -> bool:
     """Whether a secured packet of the common shape is signed with a digest (the signer
     field, 80 + 8 bytes, right before the 66-byte signature)."""
     return len(data) > 80 and data[0] & 0x0F == 2 and data[-75] == 0x80
-
-
-def queue_key(data: bytes) -> bytes:
-    """The source address and the GN header type: a station's CAMs (single-hop) and DENMs
-    (geo-broadcast) queue apart, so a newer CAM never supersedes a DENM."""
-    try:
-        off = _common_header_offset(data)
-        return source_key(data) + (bytes((data[off + 1],)) if off is not None else b'')
-    except IndexError:
-        return b''
 
 
 @dataclass
@@ -431,8 +425,10 @@ class FairInbox:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def put(self, data: bytes, wall_s: float) -> None:
-        key = queue_key(data)
-        source = key[:6]
+        seen = peek(data)
+        source = seen.mid
+        # CAMs (single-hop) and DENMs (geo-broadcast) queue apart: a CAM never supersedes a DENM
+        key = source + bytes((seen.header_type & 0xFF,))
         with self.lock:
             tokens, last = self.buckets.get(source, (self.burst, wall_s))
             tokens = min(self.burst, tokens + (wall_s - last) * self.rate_hz)
@@ -454,7 +450,7 @@ class FairInbox:
                 q.popleft()
                 self.dropped += 1
                 self.size -= 1
-            q.append((wall_s, data, source_position(data) if self.own_position is not None else None))
+            q.append((wall_s, data, seen.position))
             self.size += 1
 
     def take(self, now_wall_s: float | None = None) -> tuple[float, bytes] | None:

@@ -30,6 +30,16 @@ LEAP_SECONDS_UNIX_S = (
 )
 
 
+EARTH_RADIUS_M = 6_371_000.0
+
+
+def east_north_m(lat0_deg: float, lon0_deg: float, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+    """(east, north) metres of a position from a reference, in the local equirectangular
+    view ETSI areas, certificate regions and CAM plausibility need (km wide, not more)."""
+    return (math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg)),
+            math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M)
+
+
 def timestamp_its_ms(unix_s: float) -> int:
     """TimestampIts (ms since 2004, leap seconds counted) of a Unix time."""
     leaps = sum(1 for leap in LEAP_SECONDS_UNIX_S if unix_s >= leap)

@@ -50,6 +50,7 @@ from rcas_v2x_bridge.geonet import gn_mid
 from rcas_v2x_bridge.guard import MODES, Delivery, FairInbox, GuardConfig, RadioGuard, Rejection, source_key
 from rcas_v2x_bridge.link import PcapWriter
 from rcas_v2x_bridge.its import (
+    EARTH_RADIUS_M,
     CamGenState,
     DenmEvent,
     DenmService,
@@ -60,7 +61,7 @@ from rcas_v2x_bridge.its import (
 )
 from rcas_v2x_bridge.radio import DEFAULT_GROUP, DEFAULT_PORT, Medium, open_medium
 from rcas_v2x_bridge.security import Identity, SecurityError, Signer, Verifier
-from rcas_v2x_bridge.station import EARTH_RADIUS_M, cam_packet, denm_packet, inside_area, source_vector
+from rcas_v2x_bridge.station import cam_packet, denm_packet, inside_area, source_vector
 
 MEDIA = ('udp', 'ethernet', 'dds')
 LATE_S = 0.5          # a CAM delivered later than this after its generation is counted late
@@ -137,6 +138,7 @@ class V2xBridgeNode(ros.GuardedNode):
         self.own_state_timeout_s = p['own_state_timeout_s']
         self.own_mid = gn_mid(self.station_id).to_bytes(6, 'big')
         self.withheld = ''            # why own CAMs are not going out ('' : they are)
+        self.withheld_reason = ''     # its stable part (counted; a change is logged once)
         identity, verifier, pki_name = self.security_setup(p['pki_dir'], p['security'])
         self.signer = Signer(identity)
         self.guard = RadioGuard(GuardConfig(mode=p['security'], max_age_s=p['max_age_s'],
@@ -217,32 +219,34 @@ class V2xBridgeNode(ros.GuardedNode):
             # nearer stations go first when the channel is full
             self.inbox.own_position = (state.latitude_deg, state.longitude_deg)
 
-    def own_state_problem(self, t: float) -> str:
-        """Why our own state may not go on the air now ('' : it may)."""
+    def own_state_problem(self, t: float) -> tuple[str, str]:
+        """Why our own state may not go on the air now: (reason, what to say), both '' when
+        it may. The reason is stable (counted, compared); the text carries the age."""
         state = self.latest
         if state is None:
-            return 'no own estimate yet'
+            return 'no own estimate yet', 'no own estimate yet'
         if not state.valid:
-            return 'own estimate not valid'
+            return 'own estimate not valid', 'own estimate not valid'
         age = t - ros.to_sec(state.header.stamp)
         if age > self.own_state_timeout_s:
-            return f'own estimate {age:.1f} s old (estimator silent?)'
-        return ''
+            return 'own estimate stale', f'own estimate {age:.1f} s old (estimator silent?)'
+        return '', ''
 
     def on_cam_check(self) -> None:
         t = self.now_s()
-        problem = self.own_state_problem(t)
-        if problem != self.withheld:
-            if problem and self.latest is None:
+        reason, problem = self.own_state_problem(t)
+        if reason != self.withheld_reason:
+            if reason and self.latest is None:
                 self.get_logger().info(f'no CAMs yet: {problem}')
-            elif problem:
+            elif reason:
                 self.get_logger().error(f'CAMs and DENMs withheld: {problem}')
-            elif self.withheld:
+            elif self.withheld_reason:
                 self.get_logger().info('own estimate back: CAMs resume')
-            self.withheld = problem
-        if problem:
+            self.withheld_reason = reason
+        self.withheld = problem
+        if reason:
             if self.latest is not None:
-                self.counts['CAM withheld: ' + ('own estimate stale' if 'old' in problem else problem)] += 1
+                self.counts[f'CAM withheld: {reason}'] += 1
             return
         state = self.latest
         send, self.cam_state = cam_due(self.cam_state, t, kinematics(state))
@@ -368,8 +372,8 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def send_denm(self, ev: DenmEvent) -> None:
         t = self.now_s()
-        problem = self.own_state_problem(t)
-        if problem and not ev.terminated:
+        reason, _ = self.own_state_problem(t)
+        if reason and not ev.terminated:
             # a warning about where we were, not where we are, would mislead
             self.counts['DENM withheld: own estimate stale or invalid'] += 1
             return

@@ -132,8 +132,9 @@ def _pem(key: ec.EllipticCurvePrivateKey) -> bytes:
                              serialization.NoEncryption())
 
 
-def _write(path: Path, identity: Identity) -> None:
-    path.with_suffix('.cert').write_bytes(identity.certificate.raw)
+def _write(path: Path, identity: Identity, certificate: bool = True) -> None:
+    if certificate:
+        path.with_suffix('.cert').write_bytes(identity.certificate.raw)
     pem = path.with_suffix('.pem')
     pem.write_bytes(_pem(identity.key))
     pem.chmod(0o600)
@@ -147,10 +148,8 @@ def write(directory: str | Path, stations: list[int], seed: bytes = TEST_SEED) -
     pki = test_pki(seed)
     (d / 'trust/root.cert').write_bytes(pki.root.certificate.raw)
     (d / 'trust/aa.cert').write_bytes(pki.authority.certificate.raw)
-    _write(d / 'ca/root', pki.root)
-    _write(d / 'ca/aa', pki.authority)
-    (d / 'ca/root.cert').unlink(missing_ok=True)
-    (d / 'ca/aa.cert').unlink(missing_ok=True)
+    _write(d / 'ca/root', pki.root, certificate=False)      # (their certificates are in trust/)
+    _write(d / 'ca/aa', pki.authority, certificate=False)
     for sid in stations:
         _write(d / f'tickets/{sid}', pki.ticket(sid))
         for kind in TEST_KINDS:

@@ -35,7 +35,7 @@ from cryptography.hazmat.primitives.asymmetric.utils import decode_dss_signature
 from pycrate_asn1dir import ITS_IEEE1609_2
 
 from rcas_v2x_bridge.cam_codec import CodecError
-from rcas_v2x_bridge.its import timestamp_its_ms, unix_s_from_timestamp_its
+from rcas_v2x_bridge.its import east_north_m, timestamp_its_ms, unix_s_from_timestamp_its
 
 PSID_CA = 36
 PSID_DEN = 37
@@ -139,9 +139,7 @@ class Circle:
     radius_m: float
 
     def contains(self, latitude_deg: float, longitude_deg: float) -> bool:
-        north = math.radians(latitude_deg - self.latitude_deg) * 6_371_000.0
-        east = (math.radians(longitude_deg - self.longitude_deg) * 6_371_000.0
-                * math.cos(math.radians(self.latitude_deg)))
+        east, north = east_north_m(self.latitude_deg, self.longitude_deg, latitude_deg, longitude_deg)
         return math.hypot(east, north) <= self.radius_m
 
 
@@ -200,6 +198,7 @@ class Certificate:
     public_key: ec.EllipticCurvePublicKey
     tbs_hash: bytes                    # SHA-256 of COER(toBeSigned)
     signature: tuple[str, dict]
+    raw_hash: bytes = b''              # SHA-256 of ``raw``: the second half of every message hash
 
     @property
     def is_ca(self) -> bool:
@@ -253,7 +252,8 @@ def _certificate(v: dict, raw: bytes | None = None) -> Certificate:
                 break
             psids.update(r['psid'] for r in subject)
         issue = None if psids is None else frozenset(psids)
-    return Certificate(raw=raw, digest=hashed_id8(raw), name=str(name), issuer=issuer, start_s=start,
+    raw_hash = hashlib.sha256(raw).digest()
+    return Certificate(raw=raw, digest=raw_hash[-8:], raw_hash=raw_hash, name=str(name), issuer=issuer, start_s=start,
                        end_s=start + count * _DURATION_S[unit], region=_region(tbs.get('region')),
                        app_permissions=permissions, issue_psids=issue,
                        public_key=_public_key(key_value[0], key_value[1]), tbs_hash=tbs_hash,
@@ -296,7 +296,7 @@ def issue_certificate(public_key: ec.EllipticCurvePublicKey, name: str, start_un
         tbs['certIssuePermissions'] = [group]
     _TBS_CERT.set_val(tbs)
     tbs_hash = hashlib.sha256(_TBS_CERT.to_oer()).digest()
-    signer_hash = _EMPTY_SHA256 if issuer is None else hashlib.sha256(issuer.certificate.raw).digest()
+    signer_hash = _EMPTY_SHA256 if issuer is None else issuer.certificate.raw_hash
     value = {'version': 3, 'type': 'explicit',
              'issuer': ('self', 'sha256') if issuer is None else ('sha256AndDigest', issuer.certificate.digest),
              'toBeSigned': tbs, 'signature': _sign(issuer_key, tbs_hash + signer_hash)}
@@ -334,7 +334,7 @@ class TrustStore:
         root = self.roots.get(cert.issuer)
         if root is None:
             raise SecurityError('authority not issued by a trusted root', cert.name)
-        _check_signature(root.public_key, cert.signature, cert.tbs_hash + hashlib.sha256(root.raw).digest())
+        _check_signature(root.public_key, cert.signature, cert.tbs_hash + root.raw_hash)
         self.authorities[cert.digest] = cert
 
     def issuer_of(self, cert: Certificate) -> Certificate | None:
@@ -351,7 +351,7 @@ def check_ticket(cert: Certificate, store: TrustStore, now_s: float) -> None:
     issuer = store.issuer_of(cert)
     if issuer is None:
         raise SecurityError('certificate issuer not in the trust store', cert.issuer.hex() if cert.issuer else 'self')
-    _check_signature(issuer.public_key, cert.signature, cert.tbs_hash + hashlib.sha256(issuer.raw).digest())
+    _check_signature(issuer.public_key, cert.signature, cert.tbs_hash + issuer.raw_hash)
     for c in (cert, issuer, store.roots.get(issuer.issuer) if issuer.issuer else None):
         if c is not None and not c.start_s <= now_s <= c.end_s:
             raise SecurityError('certificate outside its validity period',
@@ -398,7 +398,7 @@ def sign(payload: bytes, psid: int, t_unix_s: float, identity: Identity, with_ce
     _TBS.set_val(tbs)
     tbs_hash = hashlib.sha256(_TBS.to_oer()).digest()
     cert = identity.certificate
-    signature = _sign(identity.key, tbs_hash + hashlib.sha256(cert.raw).digest())
+    signature = _sign(identity.key, tbs_hash + cert.raw_hash)
     if with_certificate:
         _CERT.from_oer(cert.raw)
         signer = ('certificate', [_CERT.get_val()])
@@ -459,24 +459,42 @@ class Verifier:
     by_raw: dict = field(default_factory=dict)          # a ticket's COER bytes -> the ticket
     ticket_sizes: set = field(default_factory=set)
 
-    def _verify_digest_signed(self, data: bytes, now_s: float, payload: bytes, psid: int, gen_us: int,
-                              digest: bytes, _end: int, signer_len: int = 9) -> Secured:
-        cert = self.tickets.get(digest)
-        if cert is None:
-            raise SecurityError('signer certificate unknown', digest.hex())
+    def _check(self, cert: Certificate, digest: bytes, psid: int, signature: tuple[str, dict],
+               tbs_bytes: bytes, now_s: float) -> None:
+        """The per-message checks of a ticket whose chain was checked when it was learned:
+        its validity now, the PSID, the signature over the bytes as sent; then remember it."""
         if not cert.start_s <= now_s <= cert.end_s:
             raise SecurityError('certificate outside its validity period',
                                 f'{cert.name}: {cert.start_s:.0f}..{cert.end_s:.0f}, now {now_s:.0f}')
         if psid not in cert.app_permissions:
             raise SecurityError('certificate does not permit this PSID', f'psid {psid}')
+        _check_signature(cert.public_key, signature, hashlib.sha256(tbs_bytes).digest() + cert.raw_hash)
+        if digest not in self.tickets:
+            self.by_raw[cert.raw] = cert
+            self.ticket_sizes.add(len(cert.raw))
+        self.tickets[digest] = cert
+        self.tickets.move_to_end(digest)
+        while len(self.tickets) > self.max_tickets:
+            _, old = self.tickets.popitem(last=False)
+            self.by_raw.pop(old.raw, None)
+
+    def _verify_common_shape(self, data: bytes, now_s: float, cert: Certificate | None,
+                             signer_len: int) -> Secured | None:
+        """A packet of the common shape (:func:`_digest_signed`) read from its bytes: by its
+        digest (``cert`` None: looked up), or carrying ``cert`` we already hold."""
+        fast = _digest_signed(data, signer_len)
+        if fast is None:
+            return None
+        payload, psid, gen_us, digest, _ = fast
+        if cert is None:
+            cert = self.tickets.get(digest)
+            if cert is None:
+                raise SecurityError('signer certificate unknown', digest.hex())
         sig = data[-66:]
         kind = 'ecdsaNistP256Signature' if sig[0] == 0x80 else 'ecdsaBrainpoolP256r1Signature'
-        signature = (kind, {'rSig': ('x-only', sig[2:34]), 'sSig': sig[34:66]})
-        tbs_bytes = data[3:len(data) - 66 - signer_len]
-        _check_signature(cert.public_key, signature,
-                         hashlib.sha256(tbs_bytes).digest() + hashlib.sha256(cert.raw).digest())
-        self.tickets.move_to_end(digest)
-        return Secured(payload, psid, unix_s_from_time64(gen_us), cert, digest)
+        self._check(cert, cert.digest, psid, (kind, {'rSig': ('x-only', sig[2:34]), 'sSig': sig[34:66]}),
+                    data[3:len(data) - 66 - signer_len], now_s)
+        return Secured(payload, psid, unix_s_from_time64(gen_us), cert, cert.digest)
 
     def verify(self, data: bytes, now_s: float) -> Secured:
         """Check a secured packet (the bytes after the GN basic header).
@@ -485,18 +503,16 @@ class Verifier:
             SecurityError: unsigned, malformed, unknown or untrusted signer, invalid
                 signature, certificate outside validity or without the PSID.
         """
-        fast = _digest_signed(data)
-        if fast is not None:
-            return self._verify_digest_signed(data, now_s, *fast)
+        got = self._verify_common_shape(data, now_s, None, 9)
+        if got is not None:
+            return got
         # a certificate we already hold, at the end before the signature: no decoding either
         for size in self.ticket_sizes:
             cert = self.by_raw.get(bytes(data[len(data) - 66 - size:len(data) - 66]))
             if cert is not None:
-                fast = _digest_signed(data, 3 + size)
-                if fast is not None:
-                    payload, psid, gen_us, _, end = fast
-                    return self._verify_digest_signed(data, now_s, payload, psid, gen_us, cert.digest, end,
-                                                      3 + size)
+                got = self._verify_common_shape(data, now_s, cert, 3 + size)
+                if got is not None:
+                    return got
         parts = _parts(data)
         if isinstance(parts, bytes):
             raise SecurityError('unsigned')
@@ -524,12 +540,6 @@ class Verifier:
             signer_len = 9
         else:
             raise SecurityError('signer kind not allowed for CAM/DENM', signer_kind)
-        # The chain was checked when the AT was learned; its validity is checked each time.
-        if not cert.start_s <= now_s <= cert.end_s:
-            raise SecurityError('certificate outside its validity period',
-                                f'{cert.name}: {cert.start_s:.0f}..{cert.end_s:.0f}, now {now_s:.0f}')
-        if psid not in cert.app_permissions:
-            raise SecurityError('certificate does not permit this PSID', f'psid {psid}')
         signature = content['signature']
         if data[:3] == b'\x03\x81\x00' and signature[1]['rSig'][0] != 'uncompressedP256':
             # COER: version, signedData tag, hashId sha256, then tbsData up to the signer and
@@ -538,15 +548,7 @@ class Verifier:
         else:
             _TBS.set_val(tbs)
             tbs_bytes = _TBS.to_oer()
-        _check_signature(cert.public_key, signature,
-                         hashlib.sha256(tbs_bytes).digest() + hashlib.sha256(cert.raw).digest())
-        self.tickets[digest] = cert
-        self.tickets.move_to_end(digest)
-        self.by_raw[cert.raw] = cert
-        self.ticket_sizes.add(len(cert.raw))
-        while len(self.tickets) > self.max_tickets:
-            _, old = self.tickets.popitem(last=False)
-            self.by_raw.pop(old.raw, None)
+        self._check(cert, digest, psid, signature, tbs_bytes, now_s)
         gen = header.get('generationTime')
         return Secured(inner, psid, unix_s_from_time64(gen) if gen is not None else math.nan,
                        cert, digest, requested)

@@ -28,10 +28,9 @@ from rcas_v2x_bridge.geonet import (
     encode_packet,
     gn_mid,
 )
-from rcas_v2x_bridge.its import timestamp_its_ms
+from rcas_v2x_bridge.its import east_north_m, timestamp_its_ms
 from rcas_v2x_bridge.security import PSID_CA, PSID_DEN, SecurityError, Secured, Signer, unverified
 
-EARTH_RADIUS_M = 6_371_000.0
 
 
 @dataclass(frozen=True)
@@ -87,8 +86,7 @@ def inside_area(packet: GnPacket, latitude_deg: float, longitude_deg: float) -> 
     if a is None or packet.header_type not in HT_GEOBROADCAST:
         return True
     # local east/north metres from the centre (an equirectangular view: areas are km wide)
-    north = math.radians(latitude_deg - a.latitude_deg) * EARTH_RADIUS_M
-    east = math.radians(longitude_deg - a.longitude_deg) * EARTH_RADIUS_M * math.cos(math.radians(a.latitude_deg))
+    east, north = east_north_m(a.latitude_deg, a.longitude_deg, latitude_deg, longitude_deg)
     # the area's axis a points at `angle` clockwise from north
     th = math.radians(a.angle_deg)
     x = east * math.sin(th) + north * math.cos(th)
