@@ -73,12 +73,18 @@ class DecisionConfig:
     uncertainty_sigmas: float = 0.0
     emergency_braking_mps2: float = 2.5   # a tram's emergency brake (with track brakes), DENM-announced
     max_traction_mps2: float = 1.5   # a tram's best acceleration (from standstill; less above it)
+    negligible_branch_probability: float = 0.05   # branch unresolved: places below are not judged
+    braking_under_way_mps2: float = 0.2   # my estimate decelerates harder (less k sigma): the driver brakes
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
-                       'other_braking_mps2', 'emergency_braking_mps2', 'max_traction_mps2'), DecisionError)
+                       'other_braking_mps2', 'emergency_braking_mps2', 'max_traction_mps2',
+                       'braking_under_way_mps2'), DecisionError)
+        if not 0.0 <= self.negligible_branch_probability < self.min_branch_probability <= 1.0:
+            raise DecisionError('need 0 <= negligible_branch_probability < min_branch_probability <= 1, got '
+                                f'{self.negligible_branch_probability} and {self.min_branch_probability}')
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,11 @@ class Own:
     length_m: float = 15.1
     position_std_m: float = 0.0     # 1-sigma of s, from the estimate's covariance
     speed_std_mps: float = 0.0
+    accel_mps2: float = 0.0         # the estimate's acceleration (< 0: braking)
+    accel_std_mps2: float = 0.0
+    # branch unresolved: the other places the hypotheses put me, (track, s, direction,
+    # probability), most probable first
+    alternatives: tuple[tuple[str, float, int, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -294,11 +305,37 @@ def announced_braking(other: Other, braking_mps2: float) -> Other:
 
 
 def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarray,
-                  braking_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """My front's travel from now: speed held for t_r, then the predicted braking."""
+                  braking_s: np.ndarray, accel_mps2: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """My front's travel from now: what I do now held for t_r, then the predicted braking.
+
+    What I do now is the speed held (the paper), or, while the driver already brakes
+    (``accel_mps2`` < 0), that deceleration held; the predicted braking then starts from
+    the speed it leaves, as the tail of the braking trajectory below that speed (the
+    brakes are applied already, so their build-up is not waited for again).
+    """
     t_react = np.linspace(0.0, reaction_time_s, 11)
-    return (np.concatenate([t_react, reaction_time_s + braking_t[1:]]),
-            np.concatenate([speed_mps * t_react, speed_mps * reaction_time_s + braking_s[1:]]))
+    a = min(accel_mps2, 0.0) if math.isfinite(accel_mps2) else 0.0
+    if a == 0.0 or speed_mps <= 0.0:
+        return (np.concatenate([t_react, reaction_time_s + braking_t[1:]]),
+                np.concatenate([speed_mps * t_react, speed_mps * reaction_time_s + braking_s[1:]]))
+    t_zero = speed_mps / -a
+    tc = np.minimum(t_react, t_zero)
+    s_react = speed_mps * tc + 0.5 * a * tc * tc
+    v_left = max(speed_mps + a * reaction_time_s, 0.0)
+    if v_left <= 0.0 or len(braking_t) < 2:
+        return t_react, s_react
+    speeds = np.gradient(braking_s, braking_t) if len(braking_t) > 2 else np.array([speed_mps, 0.0])
+    i = int(np.argmax(speeds <= v_left)) if np.any(speeds <= v_left) else len(braking_t) - 1
+    t0, s0 = braking_t[i], braking_s[i]
+    if 0 < i and speeds[i - 1] > speeds[i]:
+        # where between the two samples the trajectory passes v_left
+        f = (speeds[i - 1] - v_left) / (speeds[i - 1] - speeds[i])
+        t0 = braking_t[i - 1] + f * (braking_t[i] - braking_t[i - 1])
+        s0 = braking_s[i - 1] + f * (braking_s[i] - braking_s[i - 1])
+    tail_t = np.concatenate([[0.0], braking_t[i:] - t0])
+    tail_s = np.concatenate([[0.0], braking_s[i:] - s0])
+    return (np.concatenate([t_react, reaction_time_s + tail_t[1:]]),
+            np.concatenate([s_react, s_react[-1] + tail_s[1:]]))
 
 
 def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: DecisionConfig,
@@ -348,48 +385,84 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
     return float(np.min(placed.gap_m - travel_o - mine))
 
 
+def standing_speed_mps(own: Own, config: DecisionConfig) -> float:
+    """Below this speed I stand: 0.1 m/s, or k sigma of the estimate's speed (at most 0.5)."""
+    return min(max(0.1, config.uncertainty_sigmas * own.speed_std_mps), 0.5)
+
+
+def braking_now_mps2(own: Own, config: DecisionConfig) -> float:
+    """The deceleration my estimate shows with confidence (k sigma less), or 0 when it shows
+    none beyond ``braking_under_way_mps2``."""
+    if not math.isfinite(own.accel_mps2):
+        return 0.0
+    a = own.accel_mps2 + config.uncertainty_sigmas * own.accel_std_mps2
+    return a if a < -config.braking_under_way_mps2 else 0.0
+
+
 def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: list[Other],
            track_map: TrackMap, config: DecisionConfig,
            braking_t: np.ndarray | None = None, braking_s: np.ndarray | None = None) -> Decision:
     """Judge every tram that matters; the nearest conflict decides.
 
-    My trajectory is my speed held for t_r, then the predicted braking
-    (braking_t/braking_s; a constant deceleration to braking_distance_m when
-    they are not given). Warn when, at any time before we stop, my front would
-    come within d_s of the other (lookahead: one decision period of closing
-    travel more). For a standing leader this is exactly eq. 3.
+    My trajectory is what I do now held for t_r (my speed; a braking under way), then the
+    predicted braking (braking_t/braking_s; a constant deceleration to braking_distance_m
+    when they are not given). Warn when, at any time before we stop, my front would come
+    within d_s of the other (lookahead: one decision period of closing travel more). For a
+    standing leader this is exactly eq. 3. While the branch I am on is unresolved, every
+    place the estimate's hypotheses give with a non-negligible probability is judged and
+    the worst decides; it is degraded only when those places do not cover
+    ``min_branch_probability`` of the weight.
     """
     if not own.valid:
         return Decision(LEVEL_NONE, TYPE_NONE, False, f'own state not valid: {own.status}')
+    places = [(own.track_id, own.s_m, own.direction, own.branch_probability)]
+    branch_note = ''
     if own.branch_probability < config.min_branch_probability:
-        return Decision(LEVEL_NONE, TYPE_NONE, False,
-                        f'branch unresolved near a switch (best {own.branch_probability:.2f})')
+        places += [a for a in own.alternatives if a[3] >= config.negligible_branch_probability]
+        covered = sum(p[3] for p in places)
+        if covered < config.min_branch_probability:
+            return Decision(LEVEL_NONE, TYPE_NONE, False,
+                            f'branch unresolved near a switch (best {own.branch_probability:.2f}, '
+                            f'{len(places)} places cover {covered:.2f})')
+        branch_note = f'branch unresolved (best {own.branch_probability:.2f}): judged on {len(places)} paths'
     if not braking_valid or not math.isfinite(braking_distance_m):
         return Decision(LEVEL_NONE, TYPE_NONE, False, 'no valid braking prediction')
     v = max(own.speed_mps, 0.0)
+    if v < standing_speed_mps(own, config):
+        v = 0.0
     if braking_t is None or braking_s is None or len(braking_t) < 2:
         t_stop = 2.0 * braking_distance_m / v if v > 0 else 0.0
         braking_t = np.linspace(0.0, t_stop, 21)
         braking_s = v * braking_t - 0.5 * (v / t_stop if t_stop > 0 else 0.0) * braking_t ** 2
-    my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s))
-    reaction = v * config.reaction_time_s
-    terms = dict(braking_distance_m=braking_distance_m, reaction_distance_m=reaction,
-                 safety_margin_m=config.safety_margin_m, speed_mps=v,
+    a_now = braking_now_mps2(own, config)
+    my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_now)
+    if a_now < 0.0:
+        # the braking under way held to a stop
+        now_t = np.linspace(0.0, v / -a_now, 21)
+        now_s = v * now_t + 0.5 * a_now * now_t * now_t
+    reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
+    terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_now < 0.0 else braking_distance_m,
+                 reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,
                  reaction_time_s=config.reaction_time_s)
     horizon = float(my_s[-1]) + config.max_tram_speed_mps * 10.0 + 100.0
     fresh, lost = [], []
     for o in others:
         (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
-    paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon)  # once per tick
-    placed = [p for p in (place(o, own, track_map, config, horizon, paths) for o in fresh) if p is not None]
-    lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
-                     and place(o, own, track_map, config, horizon, paths) is not None]
-    if lost_relevant:
-        ids = ', '.join(str(o.station_id) for o in lost_relevant)
-        return Decision(LEVEL_NONE, TYPE_NONE, False,
-                        f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s', **terms)
+    placed: list[Placed] = []
+    for tid, s, direction, _ in places:
+        here = replace(own, track_id=tid, s_m=s, direction=direction)
+        paths = track_map.paths_ahead(tid, s, direction, horizon)  # once per tick and place
+        placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh) if p is not None]
+        lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
+                         and place(o, here, track_map, config, horizon, paths) is not None]
+        if lost_relevant:
+            ids = ', '.join(str(o.station_id) for o in lost_relevant)
+            return Decision(LEVEL_NONE, TYPE_NONE, False,
+                            f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s',
+                            **terms)
     if not placed:
-        return Decision(LEVEL_NONE, TYPE_NONE, True, 'no tram on my paths ahead', **terms)
+        return Decision(LEVEL_NONE, TYPE_NONE, True, '; '.join(
+            x for x in ('no tram on my paths ahead', branch_note) if x), **terms)
     by_id = {o.station_id: o for o in fresh}
     # how much my stopping point moves per m/s of speed error: t_r + d(d_br)/dv ~ t_r + 2 d_br / v
     sensitivity = config.reaction_time_s + (2.0 * braking_distance_m / v if v > 0.1 else 0.0)
@@ -414,12 +487,24 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         margin = sep - config.safety_margin_m
         if margin <= 0.0:
             level = LEVEL_WARNING
+        elif a_now < 0.0:
+            # braking under way: CAUTION when that braking, held to a stop, does not stop short
+            # (brake harder), not when the margin is below 2 s of travel at the present speed
+            held = min_separation(p, now_t, now_s, config, own.length_m) - lookahead - widen
+            level = LEVEL_CAUTION if held - config.safety_margin_m <= 0.0 else LEVEL_NONE
         elif margin <= v * config.caution_time_s:
             level = LEVEL_CAUTION
         else:
             level = LEVEL_NONE
         ttc = p.gap_m / closing if closing > 0.0 else math.inf
         notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
+        if v == 0.0 and level > LEVEL_NONE and p.collision_type == TYPE_REAR_END and p.other_speed_mps >= 0.0:
+            # I stand and it does not come towards me: nothing my driver does changes the gap
+            # (a queue at a stop); moving off re-judges at once
+            level = LEVEL_NONE
+            notes.append(f'standing behind tram {p.station_id}')
+        elif a_now < 0.0:
+            notes.append(f'braking under way ({a_now:.1f} m/s2)')
         o = by_id[p.station_id]
         if not o.verified:
             # anyone can send an unsigned CAM: it may make the driver look, never brake
@@ -428,14 +513,20 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             notes.append(f'tram {o.station_id} unverified: caution only')
         if o.flag:
             notes.append(f'tram {o.station_id} flagged: {o.flag}')
+        if branch_note:
+            notes.append(branch_note)
         status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
                         **dict(terms, safety_margin_m=config.safety_margin_m + widen))
 
     # the highest level decides (an unverified tram's capped one may not hide a real conflict),
-    # then the smallest margin
-    each = sorted((decision(p) for p in placed), key=lambda x: (-x.level, x.margin_m))
+    # then the smallest margin; a tram on two candidate paths counts once, at its worst
+    each, seen = [], set()
+    for d in sorted((decision(p) for p in placed), key=lambda x: (-x.level, x.margin_m)):
+        if d.other_station_id not in seen:
+            seen.add(d.other_station_id)
+            each.append(d)
     return replace(each[0], others=tuple(each))
 
 
@@ -466,7 +557,7 @@ class WarningLatch:
             # A tram at rest short of the other is no longer at risk, however close:
             # the warning has done its job.
             ref = mine or d
-            standing = d.speed_mps < 0.1 and math.isfinite(ref.margin_m) and ref.margin_m > 0.0
+            standing = d.speed_mps < 0.1 and math.isfinite(ref.margin_m) and ref.level < LEVEL_WARNING
             held = self.since is not None and t - self.since < self.hold_s
             close = mine is not None and (not math.isfinite(mine.margin_m) or mine.margin_m < self.release_m)
             if not standing and (held or close):

@@ -56,7 +56,14 @@ class CollisionNode(ros.GuardedNode):
             'max_tram_speed_mps': (80.0 / 3.6, ros.float_param('For widening stale CAMs', 1.0, 50.0)),
             'other_braking_mps2': (1.0, ros.float_param('Head-on: the other brakes this hard after t_r',
                                                         0.1, 5.0)),
-            'min_branch_probability': (0.9, ros.float_param('Below: branch unresolved, degraded', 0.0, 1.0)),
+            'min_branch_probability': (0.9, ros.float_param(
+                'Below: branch unresolved: judged on every candidate path; degraded when the paths judged '
+                'cover less', 0.0, 1.0)),
+            'negligible_branch_probability': (0.05, ros.float_param(
+                'Branch unresolved: candidate places below this probability are not judged', 0.0, 0.5)),
+            'braking_under_way_mps2': (0.2, ros.float_param(
+                'My estimate decelerates harder than this (less k sigma): the trajectory keeps that '
+                'braking for t_r', 0.05, 3.0)),
             'vehicle_length_m': (15.1, ros.float_param('My tram length (flank: my rear clears the merge)',
                                                        2.0, 102.3)),
             'warning_hold_s': (2.0, ros.float_param('A warning stays at least this long', 0.0, 30.0)),
@@ -77,7 +84,9 @@ class CollisionNode(ros.GuardedNode):
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
             lookahead_s=p['lookahead_s'], stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
             max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
-            min_branch_probability=p['min_branch_probability'], uncertainty_sigmas=p['uncertainty_sigmas'])
+            min_branch_probability=p['min_branch_probability'], uncertainty_sigmas=p['uncertainty_sigmas'],
+            negligible_branch_probability=p['negligible_branch_probability'],
+            braking_under_way_mps2=p['braking_under_way_mps2'])
         self.length_m = p['vehicle_length_m']
         self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
         self.input_timeout_s = p['input_timeout_s']
@@ -196,7 +205,9 @@ class CollisionNode(ros.GuardedNode):
         own = Own(ros.to_sec(state.header.stamp), state.track_id, state.s_m, state.speed_mps,
                   state.direction or 1, state.valid, state.status,
                   state.branch_probability if state.hypotheses else 1.0, self.length_m,
-                  math.sqrt(max(state.covariance[0], 0.0)), math.sqrt(max(state.covariance[4], 0.0)))
+                  math.sqrt(max(state.covariance[0], 0.0)), math.sqrt(max(state.covariance[4], 0.0)),
+                  state.acceleration_mps2, math.sqrt(max(state.covariance[8], 0.0)),
+                  tuple((a.track_id, a.s_m, a.direction, a.probability) for a in state.alternatives))
         d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
         t_br = np.array([p.t_s for p in pred.trajectory])
         s_br = np.array([p.s_m for p in pred.trajectory])

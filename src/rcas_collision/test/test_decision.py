@@ -182,10 +182,76 @@ def test_moving_leader_needs_less_room_than_a_standing_one(depot):
     assert moving.time_to_collision_s == pytest.approx(moving.gap_m / 4.0, rel=1e-6)
 
 
-def test_branch_unresolved_degrades(depot):
+def test_branch_unresolved_without_the_other_places_degrades(depot):
     o = Own(100.0, 'depot_1', 500.0, 10.0, 1, True, '', branch_probability=0.6)
     d = decide(o, 29.0, True, [other_at(depot, 600.0)], depot, CFG)
-    assert not d.judged and 'branch unresolved' in d.status
+    assert not d.judged and 'branch unresolved' in d.status and 'cover 0.60' in d.status
+    # places below the negligible share are not judged, and do not count as covered
+    o = replace(o, alternatives=(('depot_1', 300.0, 1, 0.27), ('depot_1', 100.0, 1, 0.04),
+                                 ('depot_1', 150.0, 1, 0.04), ('depot_1', 200.0, 1, 0.04)))
+    d = decide(o, 29.0, True, [other_at(depot, 600.0)], depot, CFG)
+    assert not d.judged and '2 places cover 0.87' in d.status
+
+
+def test_branch_unresolved_is_judged_on_every_candidate_path(net):
+    # 20 m past the toe: the best hypothesis on 'straight' (0.6), the other on 'diverging'
+    # (0.4). A standing tram 30 m down 'diverging' is a conflict on the less likely path.
+    me = Own(100.0, 'straight', 20.0, 10.0, 1, True, branch_probability=0.6,
+             alternatives=(('diverging', 20.0, 1, 0.4),))
+    d = decide(me, 29.0, True, [cam_on(net, 'diverging', 65.0, 1, 0.0)], net, CFG)
+    assert d.judged and d.level == LEVEL_WARNING and d.other_station_id == 7
+    assert d.gap_m == pytest.approx(65.0 - 15.1 - 20.0, abs=0.5)
+    assert 'judged on 2 paths' in d.status
+    # nobody on either path: judged, not degraded
+    d = decide(me, 29.0, True, [], net, CFG)
+    assert d.judged and d.level == LEVEL_NONE and 'judged on 2 paths' in d.status
+    # a tram on the parallel track is on neither
+    d = decide(me, 29.0, True, [cam_on(net, 'parallel', 120.0, 1, 0.0)], net, CFG)
+    assert d.judged and d.level == LEVEL_NONE
+    # the same tram on the more likely path alone: its worst counts once
+    d = decide(me, 29.0, True, [cam_on(net, 'straight', 65.0, 1, 0.0)], net, CFG)
+    assert d.level == LEVEL_WARNING and len(d.others) == 1
+
+
+def test_standing_behind_a_standing_tram_is_no_warning(depot):
+    cfg = DecisionConfig(safety_margin_m=1.0, uncertainty_sigmas=2.0, lookahead_s=0.0)
+    # 2 m behind, estimate and CAM uncertain by metres: the widened margin is negative
+    me = Own(100.0, 'depot_1', 500.0, 0.03, 1, True, position_std_m=3.0, speed_std_mps=0.05)
+    leader = replace(other_at(depot, 500.0 + 2.0 + 15.1), position_std_m=1.0)
+    d = decide(me, 0.0, True, [leader], depot, cfg)
+    assert d.judged and d.level == LEVEL_NONE and d.margin_m < 0.0
+    assert 'standing behind tram 2' in d.status and d.speed_mps == 0.0
+    # moving off at 1.5 m/s towards it: judged as ever
+    d = decide(replace(me, speed_mps=1.5), 0.9, True, [leader], depot, cfg)
+    assert d.level == LEVEL_WARNING
+    # standing, but a tram comes towards me: still a conflict (my DENM warns it)
+    d = decide(me, 0.0, True, [replace(other_at(depot, 540.0, heading_offset=180.0, speed=8.0))], depot, cfg)
+    assert d.collision_type == TYPE_HEAD_ON and d.level == LEVEL_WARNING
+
+
+def test_a_driver_already_braking_is_judged_on_that_braking(depot):
+    # 10 m/s, braking at 1.0 m/s2 (2 sigma: 0.9): held, it stops in 55.6 m
+    leader = other_at(depot, 500.0 + 60.0 + 15.1)   # its rear 60 m ahead
+    holding = Own(100.0, 'depot_1', 500.0, 10.0, 1, True)
+    braking = replace(holding, accel_mps2=-1.0, accel_std_mps2=0.05)
+    cfg = DecisionConfig(safety_margin_m=1.0, uncertainty_sigmas=2.0, lookahead_s=0.0)
+    d_br = 100.0 / (2 * 1.3)   # a 1.3 m/s2 service brake from 10 m/s
+    # speed held for t_r, then the service brake: 10 + 38.5 m of 60 m: margin 10.5 m < 2 s
+    assert decide(holding, d_br, True, [leader], depot, cfg).level == LEVEL_CAUTION
+    d = decide(braking, d_br, True, [leader], depot, cfg)
+    # the braking held for t_r: 9.55 m, then the service brake from 9.1 m/s: 31.9 m
+    assert d.reaction_distance_m == pytest.approx(10.0 - 0.45, abs=0.01)
+    assert d.braking_distance_m == pytest.approx(9.1 ** 2 / 2.6, abs=0.3)
+    assert d.level == LEVEL_NONE and 'braking under way (-0.9 m/s2)' in d.status
+    # 55 m: this braking would not stop short (brake harder), a service brake after t_r would
+    d = decide(braking, d_br, True, [other_at(depot, 500.0 + 55.0 + 15.1)], depot, cfg)
+    assert d.level == LEVEL_CAUTION
+    # a late brake that cannot stop short, even braking harder after t_r: warned
+    d = decide(braking, d_br, True, [other_at(depot, 500.0 + 40.0 + 15.1)], depot, cfg)
+    assert d.level == LEVEL_WARNING
+    # an acceleration within its noise of zero is no braking
+    d = decide(replace(holding, accel_mps2=-0.2, accel_std_mps2=0.2), d_br, True, [leader], depot, cfg)
+    assert d.reaction_distance_m == pytest.approx(10.0) and 'braking' not in d.status
 
 
 def test_cannot_judge_from_an_invalid_state_or_prediction(depot):

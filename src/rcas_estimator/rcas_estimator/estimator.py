@@ -129,6 +129,15 @@ class EstimatorConfig:
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
 
 
+class Place(NamedTuple):
+    """A place where hypotheses put the tram's front, with their share of the weight."""
+
+    track_id: str
+    s_m: float
+    direction: int
+    probability: float
+
+
 @dataclass(frozen=True)
 class Estimate:
     """The published estimate: filter state at t, placed on the map."""
@@ -147,6 +156,7 @@ class Estimate:
     status: str
     branch_probability: float = 1.0  # share of the hypotheses at the best one's place (1: no competing track)
     hypotheses: int = 1
+    alternatives: tuple[Place, ...] = ()  # the other places the hypotheses put the tram, most probable first
 
     @property
     def position_std_m(self) -> float:
@@ -414,7 +424,7 @@ class TrackEstimator:
 
     def _estimate(self, st: FilterState, track_id: str, s: float, direction: int,
                   problems: Sequence[str] = (), notes: Sequence[str] = (), branch_probability: float = 1.0,
-                  hypotheses: int = 1) -> Estimate:
+                  hypotheses: int = 1, alternatives: tuple[Place, ...] = ()) -> Estimate:
         """The published estimate of a filter state placed at (track, s): validity and status."""
         std = math.sqrt(max(st.P[0, 0], 0.0))
         problems = list(problems)
@@ -430,4 +440,4 @@ class TrackEstimator:
             latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
             heading_deg=point.heading_deg, direction=direction, valid=not problems,
             status='; '.join(problems + notes), branch_probability=branch_probability,
-            hypotheses=hypotheses)
+            hypotheses=hypotheses, alternatives=alternatives)

@@ -46,7 +46,7 @@ import numpy as np
 
 from rcas_common.track_map import Projection, TrackMap
 from rcas_estimator import kalman
-from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix,
+from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix, Place,
                                       TrackEstimator, log_normal_cdf, unknown_track_message, widened)
 from rcas_estimator.kalman import FilterConfig, FilterState
 
@@ -652,16 +652,23 @@ class NetworkEstimator(TrackEstimator):
 
     # -- output ------------------------------------------------------------------
 
-    def place_probability(self, track_id: str, s_m: float, direction: int, within_m: float = 5.0) -> float:
-        """The weight of every hypothesis that puts the tram where the best one does (same
-        track and direction, s within a few metres): before a facing switch the legs'
-        hypotheses share the approach track, and the tram's place is not in doubt there."""
-        total = 0.0
-        for h in self.hyps:
-            tid, s, d = h.place(h.state.s)
-            if tid == track_id and d == direction and abs(s - s_m) < within_m:
-                total += math.exp(h.log_w)
-        return min(total, 1.0)
+    def places(self, t: float, within_m: float = 5.0) -> list[Place]:
+        """Where the hypotheses put the tram at t, most probable first: hypotheses on the same
+        track and direction with s within a few metres are one place (before a facing
+        switch the legs' hypotheses share the approach track, and the tram's place is not
+        in doubt there)."""
+        out: list[list] = []
+        for h in sorted(self.hyps, key=lambda h: -h.log_w):
+            # each hypothesis' position at t from its own filter (updated with the same fixes)
+            tid, s, d = h.place(h.state.s + h.state.v * max(t - h.state.t, 0.0))
+            w = math.exp(h.log_w)
+            for p in out:
+                if p[0] == tid and p[2] == d and abs(p[1] - s) < within_m:
+                    p[3] += w
+                    break
+            else:
+                out.append([tid, s, d, w])
+        return sorted((Place(tid, s, d, min(w, 1.0)) for tid, s, d, w in out), key=lambda p: -p.probability)
 
     def estimate(self, t: float) -> Estimate | None:
         if not self.hyps:
@@ -672,10 +679,13 @@ class NetworkEstimator(TrackEstimator):
         st = FilterState(st.t, st.x[:3], st.P[:3, :3])   # the published [s, v, a]
         track_id, s, direction = h.place(st.s)
         self.track_id = track_id
-        share = self.place_probability(track_id, s, direction)
+        places = self.places(st.t)
+        here = next((p for p in places if p.track_id == track_id and p.direction == direction
+                     and abs(p.s_m - s) < 5.0), Place(track_id, s, direction, 1.0))
+        share = here.probability
         notes = [f'{len(self.hyps)} hypotheses, best {share:.2f}'] if share < self.net.resolved_share else []
         return self._estimate(st, track_id, s, direction, notes=notes, branch_probability=share,
-                              hypotheses=len(self.hyps))
+                              hypotheses=len(self.hyps), alternatives=tuple(p for p in places if p is not here))
 
 
 def make_estimator(track_map: TrackMap, config: EstimatorConfig, branch_rule: str,

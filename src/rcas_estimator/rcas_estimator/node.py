@@ -22,7 +22,9 @@ from rcas_common.track_map import default_map_path, load_map
 from rcas_estimator.estimator import Estimate, EstimatorConfig
 from rcas_estimator.network import BRANCH_RULES, make_estimator
 from rcas_estimator.kalman import FilterConfig
-from rcas_msgs.msg import TramState
+from rcas_msgs.msg import TrackPlace, TramState
+
+MAX_ALTERNATIVES = 8   # places published beside the best (the rest carry a negligible share)
 
 
 class EstimatorNode(ros.GuardedNode):
@@ -166,6 +168,8 @@ class EstimatorNode(ros.GuardedNode):
         msg.direction = est.direction
         msg.branch_probability = est.branch_probability
         msg.hypotheses = est.hypotheses
+        msg.alternatives = [TrackPlace(track_id=a.track_id, s_m=a.s_m, direction=a.direction,
+                                       probability=a.probability) for a in est.alternatives[:MAX_ALTERNATIVES]]
         msg.valid = est.valid
         msg.status = est.status
         return msg

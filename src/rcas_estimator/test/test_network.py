@@ -73,6 +73,15 @@ def test_branch_hypotheses_and_probability_are_published(net):
     assert max(e.hypotheses for e in near_toe) >= 2
     assert min(e.branch_probability for e in near_toe) < 0.9  # unresolved: says so
     assert 'hypotheses' in near_toe[0].status
+    # ... and where the others are: unresolved past the toe, the other leg at the same distance
+    past = [(d, e) for _, d, _, e, _ in log if 300.0 < d < 350.0 and e.branch_probability < 0.9]
+    assert past
+    for d, e in past:
+        assert e.alternatives and e.branch_probability + sum(a.probability for a in e.alternatives) \
+            == pytest.approx(1.0, abs=1e-6)
+        other = {'straight': 'diverging', 'diverging': 'straight'}[e.track_id]
+        alt = next(a for a in e.alternatives if a.track_id == other)
+        assert alt.direction == 1 and abs(alt.s_m - e.s_m) < 3.0 and alt.probability > 0.1
 
 
 def test_parallel_track_never_wins_and_error_is_small(net):

@@ -17,5 +17,7 @@ float64 heading_deg              # driving direction, clockwise from north
 int8 direction                   # +1: driving towards increasing s, -1: towards decreasing s
 float64 branch_probability       # share of the best track hypothesis (1: no competing branch)
 uint8 hypotheses                 # track/branch hypotheses alive
+TrackPlace[] alternatives        # the other places the hypotheses put the tram, most probable first
+                                 # (branch unresolved: collision judges each path)
 bool valid                       # false: do not judge from this estimate
 string status                    # why not valid, or what limits it (empty: nothing)
