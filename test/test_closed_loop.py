@@ -13,7 +13,8 @@ from rcas_braking.model import TramType
 from rcas_braking.node import default_tram_type_file
 from rcas_bringup.bags import read_decoded
 from rcas_bringup.closed_loop import DEPLOYED, OSTRAVA_MERGES, ostrava_scenarios, run_in_the_loop, scenarios
-from rcas_bringup.conflicts import run_conflict
+from rcas_bringup.conflicts import last_moment_s, run_conflict
+from rcas_bringup.fieldtests import PAPER_TABLE_I
 from rcas_bringup.tram import merge_overrides
 from rcas_collision.decision import DecisionConfig
 from rcas_common.paths import ostrava_map_path
@@ -32,8 +33,13 @@ def tram() -> TramType:
 def test_scenario_with_the_graph_in_the_loop(name, tram):
     s = SCENARIOS[name]
     track_map = load_map(s.map_file or default_map_path())
-    o = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(DEPLOYED), seed=7).outcome
-    print(f'{name}: graph warned at {o.first_warning_s:.1f} s, least true gap {o.min_gap_m:.2f} m')
+    o = run_in_the_loop(track_map, s.conflict, tram, overrides=s.overrides(DEPLOYED), seed=7, model=s.model).outcome
+    lead = last_moment_s(track_map, s.conflict, tram) - o.first_warning_s if s.approach else math.nan
+    print(f'{name}: graph warned at {o.first_warning_s:.1f} s ({lead:+.1f} s before the last moment), '
+          f'least true gap {o.min_gap_m:.2f} m')
+    if s.approach:
+        # issue 11: warned 0-2 s before the last moment a driver braking t_r after it stops short
+        assert 0.0 <= lead <= s.lead_within_s
     if s.conflict.cams_stop_at_s < math.inf:
         assert o.degraded_s > 10.0                                   # says it cannot judge
         assert not o.last_judged or o.levels[-1] == 2                # never silence
@@ -62,12 +68,15 @@ def test_a_run_is_recorded_with_its_ground_truth(tram, tmp_path):
     warnings = o['/tram_1/collision/warning']
     assert len(truth) == len(r.outcome.trace) and len(warnings) >= len(truth) - 2
     assert any(w.level == 2 and w.collision_type == 2 for w in warnings)        # head-on
+    # every warning says what it is about (issue 11.4; a held one: rcas_collision test_node)
+    assert all(w.other_station_id == 1002 and w.collision_type == 2 and math.isfinite(w.gap_m)
+               and math.isfinite(w.margin_m) for w in warnings if w.level == 2)
     assert r.first_denm_s == pytest.approx(r.outcome.first_warning_s, abs=0.15)  # my DENM went out
     assert '/its_g5/frames' in o                                          # the radio, as bytes
     assert min(t.gap_m for t in truth) == pytest.approx(r.outcome.min_gap_m) and r.outcome.min_gap_m > 0.0
 
 
-PAPER_DECISION = {'collision': ['safety_margin_m:=0.0', 'uncertainty_sigmas:=0.0']}
+PAPER_DECISION = PAPER_TABLE_I
 
 
 @pytest.mark.parametrize('kmh', [40, 50])

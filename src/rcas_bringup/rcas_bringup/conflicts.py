@@ -38,6 +38,11 @@ class Conflict:
     # a flank conflict: (my, its) travel to the merging switch's conflict point; the gap is
     # then measured along the shared track
     merge_at_m: tuple[float, float] | None = None
+    # a driver drawing up behind a queue: a normal brake at this rate once the true gap is
+    # below my_normal_brake_at_gap_m (a late braker: too late for that rate); the warning's
+    # brake (t_r after it) is the service brake's full notch
+    my_normal_brake_at_gap_m: float = -math.inf
+    my_normal_decel_mps2: float = 1.0
 
 
 @dataclass
@@ -96,6 +101,7 @@ class World:
         self.d_me, self.v_me = 0.0, c.my_speed_mps
         self.d_o, self.v_o = 0.0, c.other_speed_mps
         self.brake_me_at = math.inf
+        self.normal_me = False             # my driver's own normal brake is on
         self.brake_o_at = c.other_brakes_at_s
         self.last_cam: Other | None = None
         self.foul = (0.0, 0.0)
@@ -158,7 +164,7 @@ class World:
 
     def accelerations(self) -> tuple[float, float]:
         t, tram = self.t, self.tram
-        a_me = 0.0
+        a_me = -self.c.my_normal_decel_mps2 if self.normal_me and self.v_me > 0.0 else 0.0
         if t >= self.brake_me_at - 1e-9 and self.v_me > 0.0:
             a_me = quasi_static_accel(self.v_me, torque_after(t - self.brake_me_at, 0.0, tram.brake_torque_nm, tram),
                                       tram, grade=self.grade_me())
@@ -193,6 +199,8 @@ class World:
         """Both trams' motion over one decision period, in 10 ms steps."""
         tram = self.tram
         grade = self.grade_me()   # under the tram for this period (a map vertex is metres apart)
+        if not self.normal_me and self.gap() <= self.c.my_normal_brake_at_gap_m:
+            self.normal_me = True
         for k in range(10):
             tk, h = self.t + k * dt / 10, dt / 10
             v0 = self.v_me
@@ -200,12 +208,41 @@ class World:
                 # braking on the grade under the tram; before, the driver holds the speed
                 torque = torque_after(tk - self.brake_me_at, 0.0, tram.brake_torque_nm, tram)
                 self.v_me = max(self.v_me + quasi_static_accel(self.v_me, torque, tram, grade=grade) * h, 0.0)
+            elif self.normal_me and self.v_me > 0.0:
+                self.v_me = max(self.v_me - self.c.my_normal_decel_mps2 * h, 0.0)
             self.d_me += 0.5 * (v0 + self.v_me) * h
             v0 = self.v_o
             if tk >= self.brake_o_at - 1e-9 and self.v_o > 0.0:
                 self.v_o = max(self.v_o - self.c.other_decel_mps2 * h, 0.0)
             self.d_o += 0.5 * (v0 + self.v_o) * h
         self.t = round(self.t + dt, 6)
+
+
+def last_moment_s(track_map: TrackMap, c: Conflict, tram: TramType, reaction_time_s: float = 1.0,
+                  length_m: float = 15.1) -> float:
+    """The last moment a warning still lets my driver stop short: braking t_r after it (and a
+    tram coming towards me t_r after my DENM), the least true gap stays >= 0. NaN when even
+    a warning at the start is too late or none is ever needed (bisection to 10 ms)."""
+    def clear(t_w: float) -> bool:
+        w = World(track_map, c, tram, length_m)
+        least = math.inf
+        while w.running:
+            w.cam()
+            if w.t >= t_w - 1e-9:
+                w.driver_brakes(t_w + reaction_time_s)
+                if c.other_reacts_to_denm:
+                    w.other_brakes(t_w + reaction_time_s)
+            least = min(least, w.gap())
+            w.advance()
+        return least >= 0.0
+
+    lo, hi = 0.0, c.duration_s
+    if not clear(lo) or clear(hi):
+        return math.nan
+    while hi - lo > 0.01:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if clear(mid) else (lo, mid)
+    return lo
 
 
 def run_conflict(track_map: TrackMap, c: Conflict, tram: TramType,
@@ -243,6 +280,8 @@ class SensorModel:
     other_id: int = 1002
     length_m: float = 15.1
     imu_senses_gravity: bool = True   # REP 145: linear_acceleration includes gravity (on a grade)
+    gnss_outage_s: tuple[float, float] = (math.inf, math.inf)   # no fix from .. to (s)
+    slip: tuple[float, float, float] = (math.inf, math.inf, 0.0)  # from, to (s), extra m/s (wheel slip)
 
 
 def tick_messages(track_map: TrackMap, k: int, row: tuple, gap_m: float, warned: bool, rng, t0: float,
@@ -261,11 +300,13 @@ def tick_messages(track_map: TrackMap, k: int, row: tuple, gap_m: float, warned:
     if grade:
         sensed += GRAVITY_MPS2 * grade / math.sqrt(1.0 + grade * grade)   # nose down on a down-grade
     msgs: list[tuple[str, int, object]] = [
-        (f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, model.gnss_std_m)),
         (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, sensed + rng.normal(0, model.imu_std_mps2),
                                                           model.imu_std_mps2))]
+    if not model.gnss_outage_s[0] <= t < model.gnss_outage_s[1]:
+        msgs.insert(0, (f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, model.gnss_std_m)))
     if k % 5 == 0:
-        speed = 0.0 if v == 0.0 else max(v + rng.normal(0, model.tacho_std_mps), 0.0)
+        slip = model.slip[2] if model.slip[0] <= t < model.slip[1] else 0.0
+        speed = 0.0 if v == 0.0 else max(v + slip + rng.normal(0, model.tacho_std_mps), 0.0)
         msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
     if cam_sent:
         p = track_map.point_at(otid, os_, odir)

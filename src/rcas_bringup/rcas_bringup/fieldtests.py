@@ -23,7 +23,9 @@ from rcas_bringup.scenario import FIELD_RUNS, FieldRun, ScenarioConfig
 
 # The field tests judge the braking prediction as the paper did: d_s = 0 (Table I) and the
 # estimate taken as exact. The bundled tram.yaml deploys d_s = 1 m widened by 2 sigma.
-PAPER_TABLE_I = {'collision': ['safety_margin_m:=0.0', 'uncertainty_sigmas:=0.0']}
+PAPER_TABLE_I = {'collision': ['safety_margin_m:=0.0', 'uncertainty_sigmas:=0.0', 'on_sight_speed_mps:=0.0',
+                               'on_sight_max_speed_mps:=0.0',
+                               'normal_braking_mps2:=0.0']}
 
 WARNING = 2
 

@@ -65,9 +65,10 @@ class Route:
         return Route(tuple(legs), tuple(starts))
 
 
-def route_path(track_map: TrackMap, ref: str = ROUTE) -> Route:
-    """The longest path through the ways of a route that the graph lets a tram drive."""
-    ways = [t for t, refs in track_map.routes.items() if ref in refs]
+def route_path(track_map: TrackMap, ref: str = ROUTE, exclude: frozenset[str] = frozenset()) -> Route:
+    """The longest path through the ways of a route that the graph lets a tram drive (not
+    over the ``exclude`` tracks: without one direction's ways, the other direction's)."""
+    ways = [t for t, refs in track_map.routes.items() if ref in refs and t not in exclude]
     if not ways:
         raise ValueError(f'no ways of route {ref!r} in the map')
     best: list[tuple[str, int]] = []
@@ -77,7 +78,7 @@ def route_path(track_map: TrackMap, ref: str = ROUTE) -> Route:
             path, used = [(start, direction)], {start}
             while True:
                 nexts = [(t, d) for t, d in track_map.successors(*path[-1])
-                         if t not in used and ref in track_map.routes[t]]
+                         if t not in used and t not in exclude and ref in track_map.routes[t]]
                 if not nexts:
                     break
                 path.append(nexts[0])

@@ -48,8 +48,9 @@ class DecisionConfig:
     Attributes:
         reaction_time_s: t_r, the driver's reaction time (Table I: 1 s).
         safety_margin_m: d_s (Table I: 0 m, for evaluation only).
-        caution_time_s: CAUTION when the margin is below this many seconds of
-            travel at the current speed.
+        caution_time_s: CAUTION when the margin is below this many seconds of travel (head-on,
+            flank; rear-end only with ``normal_braking_mps2`` = 0, else rear-end CAUTION means
+            brake now, or brake harder)
         max_lateral_m: A CAM position farther from my track is on another track
             (parallel tracks run 3-6 m apart centre to centre).
         lost_after_s: A tram whose last CAM is older is lost: degraded while it matters.
@@ -57,6 +58,14 @@ class DecisionConfig:
         uncertainty_sigmas: k: d_s grows by k standard deviations of the separation
             (own position and speed from the estimate's covariance, the other's from its
             CAM confidences); 0 judges the estimate as exact, like the paper.
+        on_sight_speed_mps: Closing in on it slower than this, while I drive slower than
+            ``on_sight_max_speed_mps`` (and always while I stand), a tram ahead that stands or
+            drives away is not warned of: trams close up in a queue and follow one that
+            departs on sight, 1.5-3 m apart, nearer than eq. 3 allows even at 1 m/s and than
+            GNSS can resolve.
+        normal_braking_mps2: A rear-end WARNING also needs that a normal stop begun now
+            (at this rate, no reaction time: a planned stop) would not stop short; while one
+            still would, eq. 3 gives a CAUTION (brake now). 0: eq. 3 alone.
     """
 
     reaction_time_s: float = 1.0
@@ -65,7 +74,7 @@ class DecisionConfig:
     max_lateral_m: float = 1.5
     lookahead_s: float = 0.1
     stale_after_s: float = 1.5       # an older CAM is widened by what the tram could have done since
-    lost_after_s: float = 3.0
+    lost_after_s: float = 5.0        # 1 Hz CAMs with 2-3 s gaps are normal: lost after more
     forget_after_s: float = 60.0     # ... until it could be anywhere
     max_tram_speed_mps: float = 80.0 / 3.6
     other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
@@ -75,10 +84,14 @@ class DecisionConfig:
     max_traction_mps2: float = 1.5   # a tram's best acceleration (from standstill; less above it)
     negligible_branch_probability: float = 0.05   # branch unresolved: places below are not judged
     braking_under_way_mps2: float = 0.2   # my estimate decelerates harder (less k sigma): the driver brakes
+    on_sight_speed_mps: float = 0.0   # closing up on sight below this: a tram ahead is not warned of (0: paper)
+    on_sight_max_speed_mps: float = 0.0   # ... while I drive slower than this (a yard, a queue)
+    normal_braking_mps2: float = 0.0  # the firmest braking of a planned stop (0: eq. 3 alone warns, paper)
 
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
-        require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas'), DecisionError, allow_zero=True)
+        require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas', 'on_sight_speed_mps',
+                       'on_sight_max_speed_mps', 'normal_braking_mps2'), DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
                        'other_braking_mps2', 'emergency_braking_mps2', 'max_traction_mps2',
                        'braking_under_way_mps2'), DecisionError)
@@ -145,6 +158,7 @@ class Decision:
     lookahead_distance_m: float = math.nan
     margin_m: float = math.nan
     time_to_collision_s: float = math.inf
+    driver_braking: bool = False        # my estimate shows a braking under way (judged on it)
     others: tuple[Decision, ...] = ()   # the same terms for every tram judged this tick (worst first)
 
 
@@ -436,10 +450,13 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         braking_s = v * braking_t - 0.5 * (v / t_stop if t_stop > 0 else 0.0) * braking_t ** 2
     a_now = braking_now_mps2(own, config)
     my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_now)
-    if a_now < 0.0:
-        # the braking under way held to a stop
-        now_t = np.linspace(0.0, v / -a_now, 21)
-        now_s = v * now_t + 0.5 * a_now * now_t * now_t
+    def constant_braking(a: float) -> tuple[np.ndarray, np.ndarray]:
+        t_s = np.linspace(0.0, v / a if v > 0 else 0.0, 21)
+        return t_s, v * t_s - 0.5 * a * t_s * t_s
+
+    held = constant_braking(-a_now) if a_now < 0.0 else None      # the braking under way, to a stop
+    normal_rate = max(config.normal_braking_mps2, -a_now)    # a planned stop: at least as firm as now
+    normal = constant_braking(normal_rate) if config.normal_braking_mps2 > 0.0 else None
     reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
     terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_now < 0.0 else braking_distance_m,
                  reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,
@@ -485,25 +502,47 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     def decision(p: Placed) -> Decision:
         sep, closing, lookahead, widen = judged(p)
         margin = sep - config.safety_margin_m
-        if margin <= 0.0:
+        ahead = p.collision_type == TYPE_REAR_END and p.other_speed_mps >= 0.0  # stands or drives away
+        notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
+
+        def short_of(t_s: np.ndarray, s_s: np.ndarray, widened: bool = True) -> bool:
+            return min_separation(p, t_s, s_s, config, own.length_m) - lookahead \
+                - (widen if widened else 0.0) - config.safety_margin_m > 0.0
+
+        if ahead and normal is not None:
+            # Deployed, a tram ahead that stands or drives away: a braking under way that stops
+            # short (on the best estimate: the widening would put every stop 1.5-3 m behind a
+            # tram inside it) or ends before a warning could be acted on (t_r) is left alone;
+            # the tone needs eq. 3 (widened) and that a planned stop begun now would not do.
+            # While the driver brakes, on the best estimate throughout: he attends to it; the
+            # widening is for a driver who does not.
+            if held is not None:
+                margin += widen
+            if held is not None and (short_of(*held, widened=False) or v / -a_now <= config.reaction_time_s):
+                level = LEVEL_NONE
+            elif margin <= 0.0 and not short_of(*normal, widened=held is None):
+                level = LEVEL_WARNING
+            elif margin <= 0.0:
+                level = LEVEL_CAUTION
+                notes.append(f'brake now: a normal stop ({normal_rate:.1f} m/s2) still stops short')
+            else:
+                level = LEVEL_NONE
+        elif margin <= 0.0:
             level = LEVEL_WARNING
-        elif a_now < 0.0:
+        elif held is not None:
             # braking under way: CAUTION when that braking, held to a stop, does not stop short
-            # (brake harder), not when the margin is below 2 s of travel at the present speed
-            held = min_separation(p, now_t, now_s, config, own.length_m) - lookahead - widen
-            level = LEVEL_CAUTION if held - config.safety_margin_m <= 0.0 else LEVEL_NONE
+            level = LEVEL_CAUTION if not short_of(*held) else LEVEL_NONE
         elif margin <= v * config.caution_time_s:
             level = LEVEL_CAUTION
         else:
             level = LEVEL_NONE
         ttc = p.gap_m / closing if closing > 0.0 else math.inf
-        notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
-        if v == 0.0 and level > LEVEL_NONE and p.collision_type == TYPE_REAR_END and p.other_speed_mps >= 0.0:
-            # I stand and it does not come towards me: nothing my driver does changes the gap
-            # (a queue at a stop); moving off re-judges at once
+        on_sight = v < config.on_sight_max_speed_mps and v - p.other_speed_mps < config.on_sight_speed_mps
+        if (v == 0.0 or on_sight) and level > LEVEL_NONE and ahead:
+            # I stand or close up on sight, and it does not come towards me: a queue at a stop
             level = LEVEL_NONE
-            notes.append(f'standing behind tram {p.station_id}')
-        elif a_now < 0.0:
+            notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
+        if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')
         o = by_id[p.station_id]
         if not o.verified:
@@ -518,7 +557,7 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
-                        **dict(terms, safety_margin_m=config.safety_margin_m + widen))
+                        driver_braking=a_now < 0.0, **dict(terms, safety_margin_m=config.safety_margin_m + widen))
 
     # the highest level decides (an unverified tram's capped one may not hide a real conflict),
     # then the smallest margin; a tram on two candidate paths counts once, at its worst
@@ -558,6 +597,8 @@ class WarningLatch:
             # the warning has done its job.
             ref = mine or d
             standing = d.speed_mps < 0.1 and math.isfinite(ref.margin_m) and ref.level < LEVEL_WARNING
+            # ... and so has a driver who brakes enough to stop short (the braking under way)
+            standing = standing or (ref.driver_braking and ref.level < LEVEL_WARNING)
             held = self.since is not None and t - self.since < self.hold_s
             close = mine is not None and (not math.isfinite(mine.margin_m) or mine.margin_m < self.release_m)
             if not standing and (held or close):

@@ -37,6 +37,7 @@ from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRe
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
 UNKNOWN_SPEED_STD_MPS = 0.5
 LATE_CAM_S = 0.5
+ACCEL_WINDOW_S = 1.0            # a braking under way: my acceleration averaged over this
 OFF_TRACK_M = 50.0              # a tram farther from every track (inside the map) misbehaves
 
 
@@ -49,7 +50,7 @@ class CollisionNode(ros.GuardedNode):
             'safety_margin_m': (0.0, ros.float_param('d_s, safety margin', 0.0, 100.0)),
             'caution_time_s': (2.0, ros.float_param('CAUTION below this margin in s of travel', 0.1, 30.0)),
             'max_lateral_m': (1.5, ros.float_param('CAMs farther from my track are on another', 0.1, 10.0)),
-            'cam_timeout_s': (3.0, ros.float_param('A tram without CAM for longer is lost (degraded while it matters)',
+            'cam_timeout_s': (5.0, ros.float_param('A tram without CAM for longer is lost (degraded while it matters)',
                                                    0.5, 60.0)),
             'stale_after_s': (1.5, ros.float_param(
                 'Older CAMs are widened by what the tram can have done since (brakes, traction)', 0.1, 30.0)),
@@ -61,6 +62,14 @@ class CollisionNode(ros.GuardedNode):
                 'cover less', 0.0, 1.0)),
             'negligible_branch_probability': (0.05, ros.float_param(
                 'Branch unresolved: candidate places below this probability are not judged', 0.0, 0.5)),
+            'on_sight_speed_mps': (0.0, ros.float_param(
+                'Closing in slower than this while driving slower than on_sight_max_speed_mps (and '
+                'standing), a tram ahead that stands or drives away is not warned of (0: the paper)', 0.0, 5.0)),
+            'on_sight_max_speed_mps': (0.0, ros.float_param(
+                'On sight (a yard, a queue) only below this speed of mine (0: the paper)', 0.0, 10.0)),
+            'normal_braking_mps2': (0.0, ros.float_param(
+                'A rear-end WARNING also needs that a normal stop at this rate, begun now, would not stop '
+                'short; until then eq. 3 gives a CAUTION (0: eq. 3 alone, the paper)', 0.0, 3.0)),
             'braking_under_way_mps2': (0.2, ros.float_param(
                 'My estimate decelerates harder than this (less k sigma): the trajectory keeps that '
                 'braking for t_r', 0.05, 3.0)),
@@ -86,7 +95,9 @@ class CollisionNode(ros.GuardedNode):
             max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
             min_branch_probability=p['min_branch_probability'], uncertainty_sigmas=p['uncertainty_sigmas'],
             negligible_branch_probability=p['negligible_branch_probability'],
-            braking_under_way_mps2=p['braking_under_way_mps2'])
+            braking_under_way_mps2=p['braking_under_way_mps2'], on_sight_speed_mps=p['on_sight_speed_mps'],
+            on_sight_max_speed_mps=p['on_sight_max_speed_mps'],
+            normal_braking_mps2=p['normal_braking_mps2'])
         self.length_m = p['vehicle_length_m']
         self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
         self.input_timeout_s = p['input_timeout_s']
@@ -97,6 +108,7 @@ class CollisionNode(ros.GuardedNode):
         self.pending: OrderedDict[tuple[int, int], BrakingPrediction] = OrderedDict()
         self.others: dict[int, Other] = {}
         self.late_cams: deque[float] = deque(maxlen=10_000)
+        self.accels: deque[tuple[float, float]] = deque(maxlen=100)   # (t, a) of my last states
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
         self.warning_active = False
@@ -206,7 +218,7 @@ class CollisionNode(ros.GuardedNode):
                   state.direction or 1, state.valid, state.status,
                   state.branch_probability if state.hypotheses else 1.0, self.length_m,
                   math.sqrt(max(state.covariance[0], 0.0)), math.sqrt(max(state.covariance[4], 0.0)),
-                  state.acceleration_mps2, math.sqrt(max(state.covariance[8], 0.0)),
+                  *self.braking_now(ros.to_sec(state.header.stamp), state.acceleration_mps2),
                   tuple((a.track_id, a.s_m, a.direction, a.probability) for a in state.alternatives))
         d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
         t_br = np.array([p.t_s for p in pred.trajectory])
@@ -225,6 +237,18 @@ class CollisionNode(ros.GuardedNode):
             self.counts['warning ticks'] += 1
         self.pub.publish(self.to_msg(d, pred))
         self.request_denm(d, state)
+
+    def braking_now(self, t: float, accel_mps2: float) -> tuple[float, float]:
+        """My acceleration over the last second (the estimate's, averaged: the IMU makes it
+        jitter by +-0.3 m/s2 from one state to the next) and the standard error of that mean."""
+        if math.isfinite(accel_mps2):
+            self.accels.append((t, accel_mps2))
+        while self.accels and (self.accels[0][0] < t - ACCEL_WINDOW_S or self.accels[0][0] > t):
+            self.accels.popleft()
+        if len(self.accels) < 3:
+            return (accel_mps2, 1.0) if math.isfinite(accel_mps2) else (0.0, 0.0)   # no braking yet
+        a = np.array([x for _, x in self.accels])
+        return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
 
     def to_msg(self, d: Decision, pred: BrakingPrediction) -> CollisionWarning:
         msg = CollisionWarning()

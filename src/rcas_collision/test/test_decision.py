@@ -15,10 +15,12 @@ from rcas_collision.decision import (
     TYPE_FLANK,
     TYPE_HEAD_ON,
     TYPE_REAR_END,
+    Decision,
     DecisionConfig,
     DecisionError,
     Other,
     Own,
+    WarningLatch,
     decide,
 )
 from rcas_common.track_map import Leg, TrackMap, default_map_path
@@ -221,8 +223,20 @@ def test_standing_behind_a_standing_tram_is_no_warning(depot):
     d = decide(me, 0.0, True, [leader], depot, cfg)
     assert d.judged and d.level == LEVEL_NONE and d.margin_m < 0.0
     assert 'standing behind tram 2' in d.status and d.speed_mps == 0.0
-    # moving off at 1.5 m/s towards it: judged as ever
+    # moving off at 1.5 m/s towards it: judged as ever (the paper's decision)
     d = decide(replace(me, speed_mps=1.5), 0.9, True, [leader], depot, cfg)
+    assert d.level == LEVEL_WARNING
+    # ... or, deployed, closing up on sight below 2.5 m/s: a queue at a stop
+    sight = replace(cfg, on_sight_speed_mps=3.0, on_sight_max_speed_mps=4.2)
+    d = decide(replace(me, speed_mps=1.5), 0.9, True, [leader], depot, sight)
+    assert d.level == LEVEL_NONE and 'on sight behind tram 2' in d.status and d.margin_m < 0.0
+    assert decide(replace(me, speed_mps=3.1), 2.0, True, [leader], depot, sight).level == LEVEL_WARNING
+    # following a tram that departs ahead: closing in at 1 m/s at 4 m/s
+    departing = replace(leader, speed_mps=3.0)
+    d = decide(replace(me, speed_mps=4.0), 4.0, True, [departing], depot, sight)
+    assert d.level == LEVEL_NONE and 'on sight' in d.status
+    # ... but not above 15 km/h: close behind at 5 m/s, it is judged
+    d = decide(replace(me, speed_mps=5.0), 6.0, True, [replace(leader, speed_mps=4.0)], depot, sight)
     assert d.level == LEVEL_WARNING
     # standing, but a tram comes towards me: still a conflict (my DENM warns it)
     d = decide(me, 0.0, True, [replace(other_at(depot, 540.0, heading_offset=180.0, speed=8.0))], depot, cfg)
@@ -373,3 +387,35 @@ def test_a_flagged_tram_is_still_judged_and_the_display_says_why(depot):
     d = decide(own(), 80.0, True, [flagged], depot, CFG)
     assert d.level == LEVEL_WARNING
     assert d.status == 'tram 2 flagged: position jump beyond what it could travel'
+
+
+def test_no_tone_while_a_normal_stop_still_stops_short(depot):
+    """A driver drawing up behind a queue brakes later than eq. 3's surprised driver could:
+    deployed, the tone waits until a planned stop (1.3 m/s2, begun now) would not stop short."""
+    cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, normal_braking_mps2=1.3)
+    me = Own(100.0, 'depot_1', 500.0, 8.0, 1, True)     # 28.8 km/h, not braking yet
+    d_br = 64.0 / (2 * 1.6)                              # 20 m at the service brake's full notch
+    # eq. 3 needs 8 + 20 + 1 = 29 m; a normal stop 64 / 2.6 + 1 = 25.6 m
+    for rear, paper, deployed in ((30.0, LEVEL_CAUTION, LEVEL_NONE), (28.0, LEVEL_WARNING, LEVEL_CAUTION),
+                                  (25.0, LEVEL_WARNING, LEVEL_WARNING)):
+        leader = other_at(depot, 500.0 + rear + 15.1)
+        assert decide(me, d_br, True, [leader], depot, replace(cfg, normal_braking_mps2=0.0)).level == paper
+        d = decide(me, d_br, True, [leader], depot, cfg)
+        assert d.level == deployed, rear
+        if deployed == LEVEL_CAUTION:
+            assert 'a normal stop (1.3 m/s2) still stops short' in d.status
+    # head-on: eq. 3 as ever (the other's driver needs my DENM)
+    towards = other_at(depot, 540.0, heading_offset=180.0, speed=5.0)
+    assert decide(me, d_br, True, [towards], depot, cfg).level == LEVEL_WARNING
+
+
+def test_a_driver_who_brakes_ends_a_held_warning():
+    latch = WarningLatch(hold_s=2.0, release_m=3.0)
+    warn = Decision(LEVEL_WARNING, TYPE_REAR_END, True, '', 2, 20.0, speed_mps=8.0, margin_m=-0.5)
+    assert latch.apply(0.0, warn).level == LEVEL_WARNING
+    # 0.5 s later, still closing without braking: held
+    calm = replace(warn, level=LEVEL_NONE, margin_m=1.0)
+    assert latch.apply(0.5, calm).level == LEVEL_WARNING
+    # the driver brakes and that braking stops short: the warning has done its job
+    braking = replace(calm, driver_braking=True, status='braking under way (-1.1 m/s2)')
+    assert latch.apply(0.6, braking).level == LEVEL_NONE

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
@@ -66,6 +68,9 @@ def test_warning_denm_and_degraded():
         assert requests[-1].cause_code == 97 and requests[-1].sub_cause_code == 1
         w = tick(t0 + 0.3, 550.0, 8.0, 20.0)    # braking, the margin back a little: held
         assert w.level == CollisionWarning.LEVEL_WARNING and 'held' in w.status
+        # the held warning says what it is about, judged afresh (issue 11.4)
+        assert w.other_station_id == 2 and w.collision_type == CollisionWarning.TYPE_REAR_END
+        assert w.gap_m == pytest.approx(34.9, abs=0.01) and math.isfinite(w.margin_m) and w.margin_m > 0.0
         cam.header.stamp = ros.to_stamp(t0 + 2.4)  # a fresh CAM (an old one would be widened)
         cam_pub.publish(cam)
         assert spin_until(ex, lambda: node.others[2].t == pytest.approx(t0 + 2.4))
