@@ -499,7 +499,7 @@ def print_table(results: list[DailyResult]) -> None:
     print('|---|---|---|---|---|---|---|---|')
     for r in results:
         print(f'| {r.scene} | {r.hours:.3f} | {r.stops_served} | {r.queued_s:.0f} | {r.warnings} | {r.cautions} | '
-              f'{100 * r.degraded_share:.2f} % | {r.least_gap_m:.2f} |')
+              f'{100 * r.degraded_share:.2f} % | {r.least_gap_m:.2f} |'.replace('| inf |', '| — |'))
     hours = sum(r.hours for r in results)
     ticks = sum(r.ticks for r in results)
     print(f'suite: {hours:.2f} tram-hours, {sum(r.warnings for r in results) / hours:.1f} WARNING and '
