@@ -26,6 +26,7 @@ stationary leader stays put).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -399,6 +400,33 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
     return float(np.min(placed.gap_m - travel_o - mine))
 
 
+def constant_braking(v0: float, decel_mps2: float) -> tuple[np.ndarray, np.ndarray]:
+    """(t, s) of braking from v0 to a stop at a constant deceleration, 21 points."""
+    t_stop = v0 / decel_mps2 if v0 > 0.0 and decel_mps2 > 0.0 else 0.0
+    t = np.linspace(0.0, t_stop, 21)
+    return t, (v0 * t - 0.5 * decel_mps2 * t * t if t_stop > 0.0 else np.zeros_like(t))
+
+
+class RecentAcceleration:
+    """My acceleration over the last ``window_s`` (the estimate's, averaged: the IMU makes
+    it jitter by +-0.3 m/s2 from one state to the next) and the standard error of that mean."""
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        self.window_s = window_s
+        self.samples: deque[tuple[float, float]] = deque(maxlen=100)   # (t, a)
+
+    def add(self, t: float, accel_mps2: float) -> tuple[float, float]:
+        """Take the state's acceleration at t; return (mean, its standard error)."""
+        if math.isfinite(accel_mps2):
+            self.samples.append((t, accel_mps2))
+        while self.samples and (self.samples[0][0] < t - self.window_s or self.samples[0][0] > t):
+            self.samples.popleft()
+        if len(self.samples) < 3:
+            return (accel_mps2, 1.0) if math.isfinite(accel_mps2) else (0.0, 0.0)   # no braking yet
+        a = np.array([x for _, x in self.samples])
+        return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
+
+
 def standing_speed_mps(own: Own, config: DecisionConfig) -> float:
     """Below this speed I stand: 0.1 m/s, or k sigma of the estimate's speed (at most 0.5)."""
     return min(max(0.1, config.uncertainty_sigmas * own.speed_std_mps), 0.5)
@@ -445,18 +473,13 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     if v < standing_speed_mps(own, config):
         v = 0.0
     if braking_t is None or braking_s is None or len(braking_t) < 2:
-        t_stop = 2.0 * braking_distance_m / v if v > 0 else 0.0
-        braking_t = np.linspace(0.0, t_stop, 21)
-        braking_s = v * braking_t - 0.5 * (v / t_stop if t_stop > 0 else 0.0) * braking_t ** 2
+        braking_t, braking_s = constant_braking(
+            v, v * v / (2.0 * braking_distance_m) if braking_distance_m > 0.0 else math.inf)
     a_now = braking_now_mps2(own, config)
     my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_now)
-    def constant_braking(a: float) -> tuple[np.ndarray, np.ndarray]:
-        t_s = np.linspace(0.0, v / a if v > 0 else 0.0, 21)
-        return t_s, v * t_s - 0.5 * a * t_s * t_s
-
-    held = constant_braking(-a_now) if a_now < 0.0 else None      # the braking under way, to a stop
+    held = constant_braking(v, -a_now) if a_now < 0.0 else None      # the braking under way, to a stop
     normal_rate = max(config.normal_braking_mps2, -a_now)    # a planned stop: at least as firm as now
-    normal = constant_braking(normal_rate) if config.normal_braking_mps2 > 0.0 else None
+    normal = constant_braking(v, normal_rate) if config.normal_braking_mps2 > 0.0 else None
     reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
     terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_now < 0.0 else braking_distance_m,
                  reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,

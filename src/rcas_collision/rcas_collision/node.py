@@ -25,6 +25,7 @@ from rcas_collision.decision import (
     DecisionConfig,
     Other,
     Own,
+    RecentAcceleration,
     WarningLatch,
     announced_braking,
     decide,
@@ -37,7 +38,6 @@ from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRe
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
 UNKNOWN_SPEED_STD_MPS = 0.5
 LATE_CAM_S = 0.5
-ACCEL_WINDOW_S = 1.0            # a braking under way: my acceleration averaged over this
 OFF_TRACK_M = 50.0              # a tram farther from every track (inside the map) misbehaves
 
 
@@ -108,7 +108,7 @@ class CollisionNode(ros.GuardedNode):
         self.pending: OrderedDict[tuple[int, int], BrakingPrediction] = OrderedDict()
         self.others: dict[int, Other] = {}
         self.late_cams: deque[float] = deque(maxlen=10_000)
-        self.accels: deque[tuple[float, float]] = deque(maxlen=100)   # (t, a) of my last states
+        self.accel = RecentAcceleration()   # a braking under way: my acceleration over the last second
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
         self.warning_active = False
@@ -218,7 +218,7 @@ class CollisionNode(ros.GuardedNode):
                   state.direction or 1, state.valid, state.status,
                   state.branch_probability if state.hypotheses else 1.0, self.length_m,
                   math.sqrt(max(state.covariance[0], 0.0)), math.sqrt(max(state.covariance[4], 0.0)),
-                  *self.braking_now(ros.to_sec(state.header.stamp), state.acceleration_mps2),
+                  *self.accel.add(ros.to_sec(state.header.stamp), state.acceleration_mps2),
                   tuple((a.track_id, a.s_m, a.direction, a.probability) for a in state.alternatives))
         d_br = pred.stopping_distance_upper_m if self.use_upper_bound else pred.stopping_distance_m
         t_br = np.array([p.t_s for p in pred.trajectory])
@@ -237,18 +237,6 @@ class CollisionNode(ros.GuardedNode):
             self.counts['warning ticks'] += 1
         self.pub.publish(self.to_msg(d, pred))
         self.request_denm(d, state)
-
-    def braking_now(self, t: float, accel_mps2: float) -> tuple[float, float]:
-        """My acceleration over the last second (the estimate's, averaged: the IMU makes it
-        jitter by +-0.3 m/s2 from one state to the next) and the standard error of that mean."""
-        if math.isfinite(accel_mps2):
-            self.accels.append((t, accel_mps2))
-        while self.accels and (self.accels[0][0] < t - ACCEL_WINDOW_S or self.accels[0][0] > t):
-            self.accels.popleft()
-        if len(self.accels) < 3:
-            return (accel_mps2, 1.0) if math.isfinite(accel_mps2) else (0.0, 0.0)   # no braking yet
-        a = np.array([x for _, x in self.accels])
-        return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
 
     def to_msg(self, d: Decision, pred: BrakingPrediction) -> CollisionWarning:
         msg = CollisionWarning()

@@ -653,10 +653,10 @@ class NetworkEstimator(TrackEstimator):
     # -- output ------------------------------------------------------------------
 
     def places(self, t: float, within_m: float = 5.0) -> list[Place]:
-        """Where the hypotheses put the tram at t, most probable first: hypotheses on the same
-        track and direction with s within a few metres are one place (before a facing
-        switch the legs' hypotheses share the approach track, and the tram's place is not
-        in doubt there)."""
+        """Where the hypotheses put the tram at t: first the best hypothesis' place, then the
+        others most probable first. Hypotheses on the same track and direction with s within
+        a few metres are one place (before a facing switch the legs' hypotheses share the
+        approach track, and the tram's place is not in doubt there)."""
         out: list[list] = []
         for h in sorted(self.hyps, key=lambda h: -h.log_w):
             # each hypothesis' position at t from its own filter (updated with the same fixes)
@@ -668,7 +668,8 @@ class NetworkEstimator(TrackEstimator):
                     break
             else:
                 out.append([tid, s, d, w])
-        return sorted((Place(tid, s, d, min(w, 1.0)) for tid, s, d, w in out), key=lambda p: -p.probability)
+        found = [Place(tid, s, d, min(w, 1.0)) for tid, s, d, w in out]   # [0]: the best hypothesis'
+        return found[:1] + sorted(found[1:], key=lambda p: -p.probability)
 
     def estimate(self, t: float) -> Estimate | None:
         if not self.hyps:
@@ -679,13 +680,11 @@ class NetworkEstimator(TrackEstimator):
         st = FilterState(st.t, st.x[:3], st.P[:3, :3])   # the published [s, v, a]
         track_id, s, direction = h.place(st.s)
         self.track_id = track_id
-        places = self.places(st.t)
-        here = next((p for p in places if p.track_id == track_id and p.direction == direction
-                     and abs(p.s_m - s) < 5.0), Place(track_id, s, direction, 1.0))
+        here, *others = self.places(st.t)
         share = here.probability
         notes = [f'{len(self.hyps)} hypotheses, best {share:.2f}'] if share < self.net.resolved_share else []
         return self._estimate(st, track_id, s, direction, notes=notes, branch_probability=share,
-                              hypotheses=len(self.hyps), alternatives=tuple(p for p in places if p is not here))
+                              hypotheses=len(self.hyps), alternatives=tuple(others))
 
 
 def make_estimator(track_map: TrackMap, config: EstimatorConfig, branch_rule: str,
