@@ -24,7 +24,10 @@ from rcas_v2x_bridge.link import gn_packets
 from rcas_v2x_bridge.station import receive
 
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
-RATE = 4.0            # both graphs replay in step at 4x the recorded speed
+# Both graphs replay in step at the recorded speed, as trams run. Faster, a loaded 2-core
+# machine could not keep the pace (4x fell 0.4-4 s behind it, unevenly), and the other
+# tram's CAMs then look seconds old or from the future and are rightly rejected.
+RATE = 1.0
 
 
 def _ip(*args: str) -> subprocess.CompletedProcess:
@@ -78,6 +81,16 @@ def _tram(netns: str, iface: str, bag: Path, namespace: str, station: int, out: 
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+def _levels(warnings) -> str:
+    """The warning stream as its changes of level and status, for a failure message."""
+    changes, last = [], None
+    for w in warnings:
+        if (w.level, w.status) != last:
+            last = (w.level, w.status)
+            changes.append(f'{w.header.stamp.sec % 1000}: {w.level} {w.gap_m:.1f} m {w.status!r}')
+    return ', '.join(changes[:30])
+
+
 def test_follower_warns_and_the_leader_hears_its_denm_across_namespaces(air, tmp_path):
     (ns_a, va), (ns_b, vb) = air
     run = FIELD_RUNS[1]                                   # 38.9 km/h
@@ -89,15 +102,17 @@ def test_follower_warns_and_the_leader_hears_its_denm_across_namespaces(air, tmp
                    start_at)
     logs = {}
     for name, p in (('follower', follower), ('leader', leader)):
-        logs[name], _ = p.communicate(timeout=180)
+        logs[name], _ = p.communicate(timeout=240)
         assert p.returncode == 0, f'{name} graph failed:\n{logs[name][-3000:]}'
 
+    pace = {name: line for name, log in logs.items() for line in log.splitlines() if 'behind the pace' in line}
     f_out = read_decoded(tmp_path / 'f_out')
     l_out = read_decoded(tmp_path / 'l_out')
     # the follower heard the leader only over the veth link, and warned about it
     assert {c.station_id for c in f_out['/tram_1/v2x/cam_received']} == {1002}
     warned = [w for w in f_out['/tram_1/collision/warning'] if w.level == 2]
-    assert warned and warned[0].other_station_id == 1002
+    assert warned and warned[0].other_station_id == 1002, (
+        f'no WARNING; {_levels(f_out["/tram_1/collision/warning"])}; pace: {pace}')
     # the leader's position comes from its own estimate (5 m GNSS noise), not the recorded CAMs;
     # the deployed decision (tram.yaml: d_s = 1 m + 2 sigma) warns a few metres before eq. 3's 39.6 m
     w = warned[0]

@@ -68,6 +68,7 @@ class ReplayStats:
     bag_duration_s: float = 0.0
     wall_s: float = 0.0
     callbacks: int = 0
+    max_lag_s: float = 0.0      # paced replay: furthest behind its wall-clock schedule
     undelivered: Counter[str] = field(default_factory=Counter)
 
     @property
@@ -208,7 +209,16 @@ class GraphReplay:
         first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
         wall0 = time.monotonic()
         if rate > 0.0 and start_at_wall_s is not None:
-            wall0 += max(start_at_wall_s - time.time(), 0.0)
+            # Anchored to the agreed wall time even when this process got here late: the
+            # backlog then goes out at once and the replay catches up, so graphs in several
+            # processes stay in step (a second late at 4x is 4 s of bag time between them,
+            # and the other tram's CAMs would look 4 s old).
+            late_s = time.time() - start_at_wall_s
+            wall0 -= late_s
+            if late_s > 0.0:
+                player.get_logger().warning(
+                    f'replay started {late_s:.2f} s after --start-at; catching up '
+                    f'{late_s * rate:.1f} s of the bag')
         batch: list[BagMessage] = []
         # Messages sharing a log time go out as one batch together with the clock
         # advancing to that time, then the graph settles once. The executor runs the
@@ -222,7 +232,9 @@ class GraphReplay:
             if i + 1 < len(messages) and messages[i + 1].t_ns == m.t_ns:
                 continue
             if rate > 0.0:
-                self._spin_until(wall0 + (m.t_ns - first_ns) * 1e-9 / rate)
+                due = wall0 + (m.t_ns - first_ns) * 1e-9 / rate
+                self._spin_until(due)
+                stats.max_lag_s = max(stats.max_lag_s, time.monotonic() - due)
             self.deliver(player, m.t_ns, [(b.topic, b.raw) for b in batch], stats)
             batch = []
         stats.wall_s = time.monotonic() - wall0
@@ -308,6 +320,7 @@ def main(args: list[str] | None = None) -> int:
     print(f'{ns.bag}: {stats.messages_in} messages in, {stats.messages_out} out, '
           f'{stats.bag_duration_s:.1f} s recorded in {stats.wall_s:.2f} s '
           f'({stats.speed_factor:.1f}x real time)'
+          + (f'; at most {stats.max_lag_s:.2f} s behind the pace' if ns.rate > 0 else '')
           + (f'; undelivered: {dict(stats.undelivered)}' if stats.undelivered else ''))
     return 0
 
