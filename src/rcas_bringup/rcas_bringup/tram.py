@@ -204,13 +204,20 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
 
 def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
                    overrides: dict[str, list[str]]) -> int:
+    from rclpy.exceptions import InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
+
+    from rcas_common import ros
+    from rcas_common.track_map import TrackMapError
 
     try:
         with graph_in_process(namespace, params_file, use_sim_time, overrides) as (_, executor, _nodes):
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ros.ConfigError, InvalidParameterValueException, TrackMapError) as exc:
+        print(f'rcas_tram: configuration refused: {exc}', file=sys.stderr)
+        return ros.CONFIG_EXIT
     return 0
 
 

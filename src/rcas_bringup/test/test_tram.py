@@ -72,3 +72,23 @@ def test_processes_mode_runs_four_nodes_and_stops_on_sigint(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def test_a_misspelt_parameter_is_refused_naming_it_and_the_known_ones(tmp_path):
+    with ros_context() as ctx:
+        try:
+            create_nodes(ctx, '/t_typo', None, False, {'collision': ['reaction_tim_s:=2.0']})
+        except ros.ConfigError as exc:
+            text = str(exc)
+        else:
+            raise AssertionError('a misspelt override was accepted')
+    assert 'node /t_typo/collision: unknown parameter(s) reaction_tim_s' in text
+    assert 'reaction_time_s' in text.split('it knows:')[1]        # what the user meant is listed
+    # a typo in the file's tram-wide section, through the entry script as a user runs it
+    bad = tmp_path / 'typo.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    station_id: 7\n    map_fle: ""\n')
+    r = subprocess.run([sys.executable, '-m', 'rcas_bringup.tram', '--namespace', '/t_typo', '--params', str(bad)],
+                       capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, ROS_DOMAIN_ID=str(domain_for_this_process())))
+    assert r.returncode == ros.CONFIG_EXIT, r.stderr[-2000:]
+    assert 'configuration refused: node /t_typo/estimator: unknown parameter(s) map_fle' in r.stderr

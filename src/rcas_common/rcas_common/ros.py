@@ -94,25 +94,65 @@ def diagnostics(stamp: Time, name: str, hardware_id: str, level: bytes | int, me
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])
 
 
+# The tram-wide ``/**`` section of a parameter file reaches every node; these keys are
+# read by some nodes only, and the others take them without complaint.
+TRAM_WIDE_PARAMETERS = frozenset({'station_id', 'map_file'})
+
+
+class ConfigError(ValueError):
+    """A node's configuration is wrong (unknown parameter, bad value): it does not start.
+
+    Node executables exit with :data:`CONFIG_EXIT` on it, and a supervisor does not
+    restart a node that would only fail the same way again.
+    """
+
+
+CONFIG_EXIT = 2
+
+
 def declare_parameters(node: Any, table: Mapping[str, tuple[Any, ParameterDescriptor]]) -> dict[str, Any]:
     """Declare every (default, descriptor) of the table on the node; return the values.
 
     Out-of-range values (from YAML or overrides) are refused by rclpy at
-    declare time with a message naming the parameter and its range.
+    declare time with a message naming the parameter and its range. A parameter
+    given to the node (file or override) that it does not declare is refused too
+    (:class:`ConfigError`): a misspelt name would otherwise leave the default running.
     """
-    return {name: node.declare_parameter(name, default, descriptor).value
-            for name, (default, descriptor) in table.items()}
+    values = {name: node.declare_parameter(name, default, descriptor).value
+              for name, (default, descriptor) in table.items()}
+    refuse_unknown(node)
+    return values
+
+
+def refuse_unknown(node: Any) -> None:
+    """Raise ConfigError naming every parameter given to the node that it does not know."""
+    known = set(node._parameters)                        # declared, with use_sim_time & co.
+    given = set(node._parameter_overrides)               # this node's share of files and -p
+    unknown = sorted(given - known - TRAM_WIDE_PARAMETERS)
+    if unknown:
+        raise ConfigError(
+            f'node {node.get_fully_qualified_name()}: unknown parameter(s) {", ".join(unknown)}; '
+            f'it knows: {", ".join(sorted(known))}')
 
 
 def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
     """The `main()` of a node executable: init, spin, clean shutdown on Ctrl-C."""
+    import sys
+
     import rclpy
+    from rclpy.exceptions import InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
+
+    from rcas_common.track_map import TrackMapError
 
     rclpy.init(args=args)
     node = None
     try:
-        node = factory()
+        try:
+            node = factory()
+        except (ConfigError, InvalidParameterValueException, TrackMapError) as exc:
+            print(f'configuration refused: {exc}', file=sys.stderr)
+            raise SystemExit(CONFIG_EXIT) from None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -87,9 +87,9 @@ class EstimatorNode(ros.GuardedNode):
         }
         out = ros.declare_parameters(self, d)
         if out['driving_direction'] == 0:
-            raise ValueError('driving_direction must be +1 or -1')
+            raise ros.ConfigError('driving_direction must be +1 or -1')
         if out['branch_rule'] not in ('single_track',) + BRANCH_RULES:
-            raise ValueError(f"branch_rule must be one of {('single_track',) + BRANCH_RULES}, "
+            raise ros.ConfigError(f"branch_rule must be one of {('single_track',) + BRANCH_RULES}, "
                              f"got {out['branch_rule']!r}")
         return out
 

@@ -118,11 +118,11 @@ class V2xBridgeNode(ros.GuardedNode):
                 'before decoding', 1.0, 1000.0)),
         })
         if p['radio'] not in MEDIA:
-            raise ValueError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
+            raise ros.ConfigError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
         if p['security'] is False:
             p['security'] = 'off'
         if p['security'] not in MODES:
-            raise ValueError(f"parameter security={p['security']!r} is not one of {MODES}")
+            raise ros.ConfigError(f"parameter security={p['security']!r} is not one of {MODES}")
         self.station_id = p['station_id']
         self.length_m = p['vehicle_length_m']
         self.width_m = p['vehicle_width_m']
@@ -192,7 +192,7 @@ class V2xBridgeNode(ros.GuardedNode):
             identity = pki.load_identity(ticket)
             verifier = Verifier(pki.load_store(pki_dir)) if mode != 'off' else None
         except (OSError, SecurityError) as exc:
-            raise ValueError(f'parameter pki_dir={pki_dir!r}: {exc} '
+            raise ros.ConfigError(f'parameter pki_dir={pki_dir!r}: {exc} '
                              f'(./rcas pki DIR --stations {self.station_id} writes a test PKI)') from exc
         return identity, verifier, f'ticket {ticket}'
 
