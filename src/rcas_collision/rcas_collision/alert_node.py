@@ -2,6 +2,8 @@
 
 Subscribes:  collision/warning  rcas_msgs/CollisionWarning
              v2x/denm_received  rcas_msgs/Denm (shown once per event and when it ends)
+When the decisions stop (the collision node is down), the driver hears the degraded tone
+and reads "system fault" within input_timeout_s of the last one.
 Plays the tone with `aplay` when the machine has a sound card; otherwise writes
 it as a WAV file into `output_dir` and names the file in its log.
 """
@@ -9,6 +11,7 @@ it as a WAV file into `output_dir` and names the file in its log.
 from __future__ import annotations
 
 import glob
+import math
 import shutil
 import subprocess
 from pathlib import Path
@@ -29,7 +32,14 @@ class DriverAlertNode(ros.GuardedNode):
         p = ros.declare_parameters(self, {
             'output_dir': ('out/alerts', ros.plain_param('Where tones are written without a sound card')),
             'play': (True, ros.plain_param('Play on the sound card when there is one')),
+            'input_timeout_s': (0.5, ros.float_param(
+                'No collision decision for longer (they come at 10 Hz): system fault', 0.1, 10.0)),
         })
+        self.input_timeout_s = p['input_timeout_s']
+        self.check_period_s = min(0.05, self.input_timeout_s / 10.0)
+        self.last_warning_t = -math.inf
+        self.started_t: float | None = None
+        self.silent = False         # the decisions stopped: the driver has been told
         self.output_dir = Path(p['output_dir'])
         self.audio = bool(p['play']) and has_audio_output()
         self.level = CollisionWarning.LEVEL_NONE
@@ -41,8 +51,39 @@ class DriverAlertNode(ros.GuardedNode):
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
         self.get_logger().info('alerts play on the sound card' if self.audio
                                else f'no sound card: alerts are written to {self.output_dir}')
+        self.create_timer(self.check_period_s, self.on_watchdog)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_watchdog(self) -> None:
+        """The collision node's silence is a fault the driver must hear about."""
+        now = self.now_s()
+        if self.started_t is None:
+            self.started_t = now        # from start-up, the decisions are due too
+        since = max(self.started_t, self.last_warning_t)
+        if self.silent or now - since < self.input_timeout_s - self.check_period_s:
+            return
+        self.silent = self.degraded = True
+        self.level = CollisionWarning.LEVEL_NONE
+        self.show(f'SYSTEM FAULT: no collision decision for {now - since:.1f} s (collision node down?): '
+                  'no warnings can be given')
+        self.sound(DEGRADED_TONE, f'fault_{self.stamp_text(now)}.wav')
+
+    @staticmethod
+    def stamp_text(t: float) -> str:
+        return f'{int(t)}.{int((t % 1.0) * 1000):03d}'
+
+    def show(self, line: str) -> None:
+        """A line on the driver's display (the log stands for it)."""
+        self.display.append(line)
+        self.get_logger().error(line)
 
     def on_warning(self, w: CollisionWarning) -> None:
+        self.last_warning_t = self.now_s()
+        if self.silent:
+            self.silent = False
+            self.get_logger().warning('collision decisions are back')
         stamp = f'{w.header.stamp.sec}.{w.header.stamp.nanosec // 1_000_000:03d}'
         if not w.judged and not self.degraded:
             self.get_logger().error(f'DEGRADED: the collision warning cannot judge: {w.status}')

@@ -3,9 +3,14 @@
 Subscribes:  state               rcas_msgs/TramState
              braking/prediction  rcas_msgs/BrakingPrediction
              v2x/cam_received    rcas_msgs/Cam
+             v2x/health          rcas_msgs/BridgeHealth (1 Hz, and the bridge's liveliness)
 Publishes:   collision/warning   rcas_msgs/CollisionWarning, one per prediction
              denm/request        rcas_msgs/DenmRequest while warning, and once when it clears
              /diagnostics        degraded status when it cannot judge
+
+While an input is missing (estimator, braking node or bridge down) the warning topic
+carries a degraded "system fault" message at 10 Hz, the first one within the input's
+timeout of its last sign of life.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from collections import Counter, OrderedDict, deque
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.event_handler import SubscriptionEventCallbacks
 
 from rcas_collision.decision import (
     BRAKING_DENM_CAUSES,
@@ -30,9 +36,10 @@ from rcas_collision.decision import (
     announced_braking,
     decide,
 )
+from rcas_collision.liveness import Liveness, LivenessConfig
 from rcas_common import ros
 from rcas_common.track_map import default_map_path, load_map
-from rcas_msgs.msg import BrakingPrediction, Cam, CollisionWarning, Denm, DenmRequest, TramState
+from rcas_msgs.msg import BrakingPrediction, BridgeHealth, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
@@ -79,6 +86,9 @@ class CollisionNode(ros.GuardedNode):
             'release_margin_m': (3.0, ros.float_param('... and until the margin is above this', 0.0, 100.0)),
             'input_timeout_s': (0.5, ros.float_param('No estimate or prediction for longer: degraded',
                                                      0.1, 10.0)),
+            'radio_timeout_s': (2.5, ros.float_param(
+                'No V2X bridge health (1 Hz) for longer: degraded. Live, its liveliness lease '
+                f'({ros.BRIDGE_LEASE_S} s) notices a dead bridge first', 1.1, 30.0)),
             'lookahead_s': (0.1, ros.float_param('Decision period looked ahead (0: eq. 3 exactly)', 0.0, 2.0)),
             'use_upper_bound': (False, ros.plain_param(
                 "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
@@ -101,7 +111,9 @@ class CollisionNode(ros.GuardedNode):
         self.length_m = p['vehicle_length_m']
         self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
         self.input_timeout_s = p['input_timeout_s']
-        self.last_input_t: float | None = None
+        check_period_s = min(0.05, self.input_timeout_s / 10.0)
+        self.liveness = Liveness(LivenessConfig(p['input_timeout_s'], p['radio_timeout_s'], check_period_s))
+        self.last_published_t = -math.inf
         self.denm_validity_s = p['denm_validity_s']
         self.use_upper_bound = bool(p['use_upper_bound'])
         self.states: OrderedDict[tuple[int, int], TramState] = OrderedDict()
@@ -122,10 +134,31 @@ class CollisionNode(ros.GuardedNode):
         # stations whose DENM says they brake -> until when (reference time + validity)
         self.braking_until: dict[int, float] = {}
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
+        # Live, a bridge that dies or hangs is noticed by its liveliness lease (wall clock).
+        # Replays (sim time) run every node in one process and judge the 1 Hz health on the
+        # recording's clock alone, so that a replay stays deterministic.
+        self.sim_time = self.get_parameter('use_sim_time').value
+        events = None if self.sim_time else SubscriptionEventCallbacks(liveliness=self.on_bridge_liveliness)
+        self.create_subscription(BridgeHealth, 'v2x/health', self.on_health, ros.HEALTH_QOS,
+                                 event_callbacks=events)
         self.create_timer(1.0, self.on_diagnostics)
-        self.create_timer(self.input_timeout_s / 2.0, self.on_watchdog)
+        self.create_timer(check_period_s, self.on_watchdog)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_health(self, h: BridgeHealth) -> None:
+        self.liveness.health(self.now_s(), h.radio_ok, h.status)
+
+    def on_bridge_liveliness(self, info) -> None:
+        alive = info.alive_count > 0
+        self.liveness.liveliness(alive)
+        if not alive:
+            self.counts['bridge liveliness lost'] += 1
+            self.publish_degraded(self.now_s(), self.liveness.radio_problem(self.now_s()))
 
     def on_state(self, state: TramState) -> None:
+        self.liveness.state(self.now_s())
         key = (state.header.stamp.sec, state.header.stamp.nanosec)
         self.states[key] = state
         while len(self.states) > 50:
@@ -174,6 +207,7 @@ class CollisionNode(ros.GuardedNode):
                 if self.braking_until.get(o.station_id, -math.inf) >= t else o for o in self.others.values()]
 
     def on_prediction(self, pred: BrakingPrediction) -> None:
+        self.liveness.prediction(self.now_s())
         key = (pred.header.stamp.sec, pred.header.stamp.nanosec)
         state = self.states.get(key)
         if state is None:
@@ -202,14 +236,16 @@ class CollisionNode(ros.GuardedNode):
         self.last = Decision(LEVEL_NONE, 0, False, msg.status)
         self.get_logger().warning(f'degraded: {msg.status}', throttle_duration_sec=1.0)
         self.pub.publish(msg)
+        self.last_published_t = self.now_s()
 
     def judge(self, state: TramState, pred: BrakingPrediction) -> None:
-        fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
-        problem = (f'internal error: {fault}' if fault
+        now = self.now_s()
+        fault = self.fault(now)
+        radio = None if fault else self.liveness.radio_problem(now)
+        problem = (f'internal error: {fault}' if fault else radio if radio
                    else self.map.mismatch(state.map_digest, state.track_id if state.valid else None))
         if problem is not None:
-            self.counts['internal error' if fault else 'state on another map'] += 1
-            self.last_input_t = self.get_clock().now().nanoseconds * 1e-9
+            self.counts['internal error' if fault else 'radio fault' if radio else 'state on another map'] += 1
             self.counts['decisions'] += 1
             self.counts['not judged'] += 1
             self.publish_degraded(ros.to_sec(state.header.stamp), problem)
@@ -227,7 +263,6 @@ class CollisionNode(ros.GuardedNode):
             s_br = s_br * (d_br / s_br[-1])  # the bound's distance, the predicted shape
         d = decide(own, d_br, pred.valid, self.others_now(own.t), self.map, self.config, t_br, s_br)
         d = self.latch.apply(own.t, d)
-        self.last_input_t = self.get_clock().now().nanoseconds * 1e-9
         self.last = d
         self.counts['decisions'] += 1
         if not d.judged:
@@ -236,6 +271,7 @@ class CollisionNode(ros.GuardedNode):
         if d.level == LEVEL_WARNING:
             self.counts['warning ticks'] += 1
         self.pub.publish(self.to_msg(d, pred))
+        self.last_published_t = self.now_s()
         self.request_denm(d, state)
 
     def to_msg(self, d: Decision, pred: BrakingPrediction) -> CollisionWarning:
@@ -266,12 +302,14 @@ class CollisionNode(ros.GuardedNode):
         self.warning_active = warning
 
     def on_watchdog(self) -> None:
-        """Fail loud: without fresh estimates the decision says it cannot judge."""
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if self.last_input_t is None or now - self.last_input_t <= self.input_timeout_s:
+        """Fail loud: without a live input the decision says it cannot judge, at 10 Hz."""
+        now = self.now_s()
+        problem = self.liveness.problem(now)
+        if problem is None or now - self.last_published_t < 0.1 - 1e-6:
             return
-        self.counts['input timeouts'] += 1
-        self.publish_degraded(now, f'no estimate or braking prediction for {now - self.last_input_t:.1f} s')
+        self.counts['input timeouts' if problem.startswith('system fault: no estimate')
+                    or problem.startswith('system fault: no braking') else 'radio fault'] += 1
+        self.publish_degraded(now, problem)
 
     def on_diagnostics(self) -> None:
         d = self.last

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 import wave
 
 import numpy as np
@@ -33,7 +34,8 @@ def test_tone_frequency_and_duration_from_the_samples():
 def test_node_writes_the_tone_on_a_new_warning_and_on_degraded(tmp_path):
     with ros_context() as ctx:
         node = DriverAlertNode(context=ctx, namespace='/t_alert', parameter_overrides=[
-            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False)])
+            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False),
+            Parameter('input_timeout_s', value=10.0)])          # no system fault while matching
         probe = Node('probe', context=ctx)
         pub = probe.create_publisher(CollisionWarning, '/t_alert/collision/warning', ros.STATE_QOS)
         ex = SingleThreadedExecutor(context=ctx)
@@ -58,9 +60,11 @@ def test_node_writes_the_tone_on_a_new_warning_and_on_degraded(tmp_path):
         probe.destroy_node()
 
 
-def test_received_denms_are_shown_once_per_event_and_when_they_end():
+def test_received_denms_are_shown_once_per_event_and_when_they_end(tmp_path):
     with ros_context() as ctx:
-        node = DriverAlertNode(context=ctx, namespace='/t_denm', parameter_overrides=[Parameter('play', value=False)])
+        node = DriverAlertNode(context=ctx, namespace='/t_denm', parameter_overrides=[
+            Parameter('play', value=False), Parameter('output_dir', value=str(tmp_path)),
+            Parameter('input_timeout_s', value=10.0)])
         probe = Node('probe', context=ctx)
         pub = probe.create_publisher(Denm, '/t_denm/v2x/denm_received', ros.STATE_QOS)
         ex = SingleThreadedExecutor(context=ctx)
@@ -77,5 +81,40 @@ def test_received_denms_are_shown_once_per_event_and_when_they_end():
         assert node.display == ['DENM from station 1001: longitudinal collision risk',
                                 'DENM from station 1001: longitudinal collision risk -- cancelled',
                                 'DENM from station 1001: longitudinal collision risk']
+        node.destroy_node()
+        probe.destroy_node()
+
+
+def test_silent_decisions_are_a_system_fault_within_the_timeout(tmp_path):
+    with ros_context() as ctx:
+        node = DriverAlertNode(context=ctx, namespace='/t_fault', parameter_overrides=[
+            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False)])
+        probe = Node('probe', context=ctx)
+        pub = probe.create_publisher(CollisionWarning, '/t_fault/collision/warning', ros.STATE_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        node.display.clear()
+        node.silent = False                  # a fault while matching is not this test's
+
+        def decisions(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                w = CollisionWarning()
+                w.judged = True
+                pub.publish(w)
+                ex.spin_once(timeout_sec=0.0)
+                spin_until(ex, lambda: False, timeout_s=0.1)
+
+        decisions(1.0)
+        told = []
+        assert spin_until(ex, lambda: node.silent and not told.append(time.time() - node.last_warning_t),
+                          timeout_s=2.0)
+        assert 0.4 <= told[0] <= 0.5 + 0.03, told        # within input_timeout_s (0.5), not at once
+        assert node.display[-1].startswith('SYSTEM FAULT: no collision decision for 0.')
+        assert [p.name.split('_')[0] for p in node.alerts][-1:] == ['fault']
+        decisions(0.3)
+        assert not node.silent and not node.degraded
         node.destroy_node()
         probe.destroy_node()

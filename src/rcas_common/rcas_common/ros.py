@@ -16,9 +16,11 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    LivelinessPolicy,
     QoSProfile,
     ReliabilityPolicy,
     qos_profile_sensor_data,
@@ -42,6 +44,16 @@ CAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
 RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+
+# The V2X bridge's 1 Hz health. Its liveliness is asserted by the bridge every 0.1 s and
+# expires after BRIDGE_LEASE_S: DDS tells the subscribers that the bridge died or hung
+# within the lease (0.3-0.45 s measured after a kill -9 or SIGSTOP), with no message due.
+BRIDGE_LEASE_S = 0.5
+HEALTH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE,
+                        liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                        liveliness_lease_duration=Duration(nanoseconds=int(BRIDGE_LEASE_S * 1e9)))
 
 # The shared (absolute) topic of the DDS radio medium (replays, several trams in
 # one process): GN packets as rcas_msgs/RadioFrame, the same bytes the UDP and

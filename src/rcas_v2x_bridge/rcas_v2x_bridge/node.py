@@ -42,7 +42,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 
 from rcas_common import ros
-from rcas_msgs.msg import Cam, Denm, DenmRequest, RadioFrame, TramState
+from rcas_msgs.msg import BridgeHealth, Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
 from rcas_v2x_bridge import pki
 from rcas_v2x_bridge.cam_codec import CamFields
@@ -152,6 +152,9 @@ class V2xBridgeNode(ros.GuardedNode):
         self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.CAM_QOS)
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.health_pub = self.create_publisher(BridgeHealth, 'v2x/health', ros.HEALTH_QOS)
+        self.dds_frames_received = 0
+        self.send_errors_before = 0
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_subscription(DenmRequest, 'denm/request', self.on_denm_request, ros.STATE_QOS)
 
@@ -179,6 +182,10 @@ class V2xBridgeNode(ros.GuardedNode):
         self.create_timer(0.1, self.on_cam_check)  # T_CheckCamGen
         self.create_timer(0.1, self.on_denm_repeat)
         self.create_timer(1.0, self.on_diagnostics)
+        self.create_timer(1.0, self.on_health)
+        # Liveliness on the wall clock: this executor is running, whatever the ROS time does.
+        self.create_timer(0.1, self.health_pub.assert_liveliness,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def security_setup(self, pki_dir: str, mode: str) -> tuple[Identity, Verifier | None, str]:
         """Own ticket and the verifier, from pki_dir or the built-in test PKI."""
@@ -210,6 +217,8 @@ class V2xBridgeNode(ros.GuardedNode):
             self.counts['send failed'] += 1
             self.get_logger().error(f'the {self.medium_name} medium refused a packet',
                                     throttle_duration_sec=1.0)
+            return
+        self.counts['frames sent'] += 1
 
     # -- own CAM -----------------------------------------------------------------
 
@@ -278,6 +287,7 @@ class V2xBridgeNode(ros.GuardedNode):
             self.dds_pcap.write_gn(self.now_s(), data, mid)
 
     def on_dds_frame(self, frame: RadioFrame) -> None:
+        self.dds_frames_received += 1
         self.on_packet(bytes(frame.data))
 
     def on_medium_packet(self, data: bytes, wall_s: float) -> None:
@@ -446,6 +456,33 @@ class V2xBridgeNode(ros.GuardedNode):
         self.diag_pub.publish(ros.diagnostics(
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: radio',
             self.get_namespace(), level, message, values))
+
+    def on_health(self) -> None:
+        """1 Hz health for the collision node: counts, and whether the radio works."""
+        counts = self.counts
+        failed = counts['send failed'] - self.send_errors_before
+        self.send_errors_before = counts['send failed']
+        fault = self.fault(self.now_s())
+        problems = [f'{failed} frames refused by the {self.medium_name} medium in the last second'] if failed else []
+        if fault:
+            problems.append(f'internal error: {fault}')
+        msg = BridgeHealth()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.station_id = self.station_id
+        msg.medium, msg.security = self.medium_name, self.security_name
+        msg.radio_ok = not problems
+        msg.status = '; '.join(problems)
+        msg.frames_sent = counts['frames sent']
+        if self.medium is not None:
+            msg.frames_received = self.inbox.received
+            msg.frames_dropped = self.inbox.rate_dropped + self.inbox.dropped + self.inbox.superseded
+        else:
+            msg.frames_received = self.dds_frames_received
+        msg.frames_rejected = sum(v for k, v in counts.items() if 'rejected' in k)
+        msg.send_errors = counts['send failed']
+        msg.callback_errors = sum(self.callback_errors.values())
+        msg.stations_heard = len(self.last_cam_t)
+        self.health_pub.publish(msg)
 
     def destroy_node(self) -> None:
         if self.medium is not None:
