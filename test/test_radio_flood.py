@@ -16,7 +16,7 @@ def test_ten_thousand_cams_per_second_from_one_station():
           f'states {r.state_hz:.1f} Hz, decisions {r.decision_hz:.1f} Hz, CPU {100 * r.cpu_share:.0f} %')
     assert r.sent / r.seconds > 8_000                      # the flood was a flood
     assert r.state_hz >= 9.5 and r.decision_hz >= 9.5
-    assert r.states_valid and r.judged
+    assert r.states_valid and r.judged, r.not_judged
     assert FLOOD_STATION not in r.warned_about              # the flood never warns
     # every CAM of the real tram came through (its sender, starved of CPU beside the flood on
     # a 2-core machine, sends fewer than 10 per second), promptly

@@ -22,6 +22,7 @@ Used by ``test/test_radio_flood.py`` and ``bench/radio_flood.py``.
 from __future__ import annotations
 
 import math
+from collections import Counter
 import os
 import subprocess
 import sys
@@ -60,8 +61,15 @@ SENDER = textwrap.dedent('''
                          longitudinal_acceleration_mps2=0.0, vehicle_role='publicTransport')
     real = Signer(pki.ticket(%(real)d))
     plan = []                         # (due offset s, packet) of the flood
-    sign_s = {'none': 0.0, 'one': seconds * 0.3, 'channel': stations * seconds * 10 * 0.4e-3}[mode]
-    start = time.time() + 0.5 + sign_s
+    # The flood is signed ahead with generation times from `start`: time 200 signatures
+    # to know how far ahead on this machine, now (its load varies)
+    probe_signer = Signer(pki.ticket(%(real)d))
+    t_sign = time.time()
+    for k in range(200):
+        cam_packet(cam(%(real)d, t_sign), t_sign, probe_signer)
+    per_packet_s = (time.time() - t_sign) / 200
+    packets_to_sign = {'none': 0, 'one': seconds * 1000, 'channel': stations * seconds * 10}[mode]
+    start = time.time() + 0.5 + 1.5 * per_packet_s * packets_to_sign
     if mode == 'one':
         flooder = Signer(pki.ticket(%(flood)d))
         # beside the track (30 m north): a valid-looking tram, never in my way
@@ -88,6 +96,9 @@ SENDER = textwrap.dedent('''
     dst = ('239.118.122.97', port)
     while time.time() < start:
         pass
+    # signing overran (the machine got busier): the flood's packets are that much older,
+    # but the run lasts its full time from now, the real tram's CAMs with it
+    start = max(start, time.time())
     print('start', flush=True)
     sent = real_sent = k = 0
     next_real = start
@@ -121,6 +132,7 @@ class FloodRun:
     decision_hz: float
     states_valid: bool
     judged: bool                   # every decision judged
+    not_judged: dict               # why not: status -> decisions
     warned_about: set[int]         # stations a CAUTION or WARNING named in the window
     real_received: int             # the real tram's CAMs published by the bridge (whole run)
     real_delay_p50_s: float
@@ -222,6 +234,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         state_hz=len(inside('state')) / span, decision_hz=len(inside('warning')) / span,
         states_valid=all(s.valid for s in inside('state')),
         judged=all(w.judged for w in inside('warning')),
+        not_judged=dict(Counter(w.status for w in inside('warning') if not w.judged)),
         warned_about={w.other_station_id for w in inside('warning') if w.level != w.LEVEL_NONE},
         real_received=sum(1 for _, c in got['cam'] if c.station_id == REAL_STATION),
         real_delay_p50_s=pick(0.5), real_delay_p99_s=pick(0.99),

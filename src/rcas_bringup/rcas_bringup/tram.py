@@ -6,7 +6,10 @@
 By default all nodes run in this process on one SingleThreadedExecutor.
 With ``--processes`` each node runs in its own process, started from its
 installed executable (``install/<pkg>/lib/<pkg>/<exe>``, the ``ros2 run``
-layout); Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
+layout) and supervised: a node that crashes is restarted (back-off from 0.2 s,
+given up after 5 crashes in 60 s or a refused configuration), its restarts on
+/diagnostics; meanwhile the collision node and the driver alert say "system
+fault". Ctrl-C stops the children, escalating SIGINT -> SIGTERM -> SIGKILL.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from rcas_bringup import systemd
+from rcas_bringup.supervise import GiveUp, RestartPolicy, Supervision, describe_exit
 from rcas_common.paths import share_file
 
 # (package, executable, node name, node class import path)
@@ -167,8 +172,91 @@ def stop_children(children: list[subprocess.Popen], grace_s: float = 3.0) -> Non
             time.sleep(0.05)
 
 
+class SupervisorDiagnostics:
+    """The supervisor's own ROS node: one /diagnostics status per node process, at 1 Hz."""
+
+    def __init__(self, namespace: str) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context)
+        self.node = Node('supervisor', namespace=namespace, context=self.context)
+        self.pub = self.node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def publish(self, supervision: Any, children: Mapping[str, subprocess.Popen],
+                pending: Mapping[str, float], now: float) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+        msg = DiagnosticArray()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        for name, rec in supervision.nodes.items():
+            child = children.get(name)
+            running = child is not None and child.poll() is None and name not in pending
+            if running:
+                level, text = DiagnosticStatus.OK, f'running (pid {child.pid})'
+            elif name in pending:
+                level, text = DiagnosticStatus.ERROR, f'down: restart in {max(pending[name] - now, 0.0):.1f} s'
+            else:
+                level, text = DiagnosticStatus.ERROR, 'down'
+            values = {'restarts': rec.restarts, 'crashes in window': len(rec.crashes),
+                      'last exit': '' if rec.last_exit is None else describe_exit(rec.last_exit),
+                      'up for s': f'{now - rec.started_s:.1f}' if running else '0'}
+            msg.status.append(DiagnosticStatus(
+                level=level, name=f'{self.node.get_namespace().rstrip("/")}/supervisor: {name}',
+                message=text, hardware_id=self.node.get_namespace(),
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+        self.pub.publish(msg)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def file_parameter(params_file: Path, overrides: Mapping[str, Sequence[str]], node: str, name: str,
+                   default: Any) -> Any:
+    """A node's parameter as its process will read it: the last override, else the file's
+    ``/**/<node>`` or ``/**`` entry, else the default."""
+    import yaml
+
+    for item in reversed(list(overrides.get(node, ()))):
+        key, _, value = item.partition(':=')
+        if key.strip() == name:
+            return yaml.safe_load(value) if value.strip() else ''
+    try:
+        data = yaml.safe_load(params_file.read_text()) or {}
+    except (OSError, yaml.YAMLError):
+        return default
+    for section in (f'/**/{node}', node, '/**'):
+        values = (data.get(section) or {}).get('ros__parameters') or {}
+        if name in values:
+            return values[name]
+    return default
+
+
+def driver_alert_down(alerts_dir: Path, reason: str) -> None:
+    """The driver alert itself is down: the supervisor tells the driver in its place."""
+    from rcas_collision.alert import DEGRADED_TONE, write_wav
+    from rcas_collision.alert_node import has_audio_output
+
+    print(f'rcas_tram: SYSTEM FAULT: {reason}: no collision warnings can be given until it is back',
+          file=sys.stderr, flush=True)
+    path = write_wav(DEGRADED_TONE, alerts_dir / f'fault_driver_alert_{time.time():.3f}.wav')
+    if has_audio_output():
+        subprocess.Popen(['aplay', '-q', str(path)])
+
+
 def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
-                  overrides: dict[str, list[str]]) -> int:
+                  overrides: dict[str, list[str]], policy: RestartPolicy | None = None) -> int:
+    """Supervise one process per node: restart a node that ends, with back-off; give up
+    on a crash loop or a refused configuration (then stop every node and return its code).
+
+    Restarts are counted on /diagnostics (the supervisor's node) and told to systemd's
+    watchdog when it runs under a ``Type=notify`` unit (:mod:`rcas_bringup.systemd`).
+    """
     stop = []
 
     def request_stop(signum: int, _frame: Any) -> None:
@@ -177,26 +265,58 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
     # Explicit handlers: a shell starts background jobs with SIGINT ignored, and a
     # service manager stops with SIGTERM; both must still bring the children down.
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    children: list[subprocess.Popen] = []
-    files: list[Path] = []   # override files, read by the children as they start
+    supervision = Supervision([n[2] for n in NODES], policy)
+    children: dict[str, subprocess.Popen] = {}
+    pending: dict[str, float] = {}           # node -> restart time (monotonic)
+    # Override files live as long as the supervisor: a restarted node reads them again.
+    files = {name: override_file(name, overrides[name]) for *_, name, _ in NODES if overrides.get(name)}
+    commands = {name: executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time, files.get(name))
+                for pkg, exe, name, _ in NODES}
+    diagnostics = None
+    alerts_dir = Path(file_parameter(params_file, overrides, 'driver_alert', 'output_dir', 'out/alerts'))
+
+    def start(name: str) -> None:
+        children[name] = subprocess.Popen(commands[name])
+        supervision.started(name, time.monotonic())
+
     try:
-        for pkg, exe, name, _ in NODES:
-            items = overrides.get(name, ())
-            if items:
-                files.append(override_file(name, items))
-            cmd = executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time,
-                                                  files[-1] if items else None)
-            children.append(subprocess.Popen(cmd))
-        while not stop and all(c.poll() is None for c in children):
-            time.sleep(0.1)
-        if stop:
-            return 0
-        failed = [c.args[1] for c in children if c.poll() not in (None, 0)]
-        print(f'rcas_tram: node process(es) ended: {failed}', file=sys.stderr)
-        return 1
+        for name in commands:
+            start(name)
+        diagnostics = SupervisorDiagnostics(namespace)
+        systemd.notify(f'READY=1\nSTATUS=tram {namespace}: {len(children)} nodes started')
+        next_report = 0.0
+        while not stop:
+            now = time.monotonic()
+            for name, child in children.items():
+                code = child.poll()
+                if code is None or name in pending:
+                    continue
+                action = supervision.ended(name, now, code)
+                if isinstance(action, GiveUp):
+                    print(f'rcas_tram: {action.reason}; stopping every node', file=sys.stderr, flush=True)
+                    systemd.notify(f'STATUS={action.reason}')
+                    return action.exit_code
+                print(f'rcas_tram: {action.reason}', file=sys.stderr, flush=True)
+                pending[name] = action.at_s
+                if name == 'driver_alert':
+                    driver_alert_down(alerts_dir, action.reason)
+            for name, at in list(pending.items()):
+                if now >= at:
+                    del pending[name]
+                    start(name)
+            if now >= next_report:
+                next_report = now + 1.0
+                diagnostics.publish(supervision, children, pending, now)
+                down = sorted(pending)
+                systemd.notify('WATCHDOG=1\nSTATUS=' + (f'restarting {", ".join(down)}' if down
+                                                         else f'{len(children)} nodes running'))
+            time.sleep(0.02)
+        return 0
     finally:
-        stop_children(children)
-        for f in files:
+        stop_children(list(children.values()))
+        if diagnostics is not None:
+            diagnostics.close()
+        for f in files.values():
             f.unlink(missing_ok=True)
         for s, handler in previous.items():
             signal.signal(s, handler)

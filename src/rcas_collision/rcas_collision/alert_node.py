@@ -2,8 +2,9 @@
 
 Subscribes:  collision/warning  rcas_msgs/CollisionWarning
              v2x/denm_received  rcas_msgs/Denm (shown once per event and when it ends)
-When the decisions stop (the collision node is down), the driver hears the degraded tone
-and reads "system fault" within input_timeout_s of the last one.
+When the collision node is down, the driver hears the degraded tone and reads "SYSTEM
+FAULT": live within the liveliness lease of its warnings (0.4 s), in any case once the
+decisions have stopped for input_timeout_s.
 Plays the tone with `aplay` when the machine has a sound card; otherwise writes
 it as a WAV file into `output_dir` and names the file in its log.
 """
@@ -16,6 +17,8 @@ import shutil
 import subprocess
 from pathlib import Path
 
+
+from rclpy.event_handler import SubscriptionEventCallbacks
 
 from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, denm_text, write_wav
 from rcas_common import ros
@@ -32,10 +35,15 @@ class DriverAlertNode(ros.GuardedNode):
         p = ros.declare_parameters(self, {
             'output_dir': ('out/alerts', ros.plain_param('Where tones are written without a sound card')),
             'play': (True, ros.plain_param('Play on the sound card when there is one')),
-            'input_timeout_s': (0.5, ros.float_param(
-                'No collision decision for longer (they come at 10 Hz): system fault', 0.1, 10.0)),
+            'input_timeout_s': (1.0, ros.float_param(
+                'No collision decision for longer (10 Hz; degraded ones too while an input of the '
+                'collision node is missing, from its input_timeout_s on): system fault', 0.1, 10.0)),
+            'startup_timeout_s': (10.0, ros.float_param(
+                'No first collision decision this long after start: system fault (the graph starting)',
+                0.5, 120.0)),
         })
         self.input_timeout_s = p['input_timeout_s']
+        self.startup_timeout_s = p['startup_timeout_s']
         self.check_period_s = min(0.05, self.input_timeout_s / 10.0)
         self.last_warning_t = -math.inf
         self.started_t: float | None = None
@@ -47,7 +55,12 @@ class DriverAlertNode(ros.GuardedNode):
         self.alerts: list[Path] = []
         self.denm_events: dict[tuple[int, int], bool] = {}   # actionID -> ended
         self.display: list[str] = []
-        self.create_subscription(CollisionWarning, 'collision/warning', self.on_warning, ros.STATE_QOS)
+        # Live, the collision node's liveliness lease says at once that it died or hung;
+        # in a replay (sim time, one process) only the decisions' silence counts.
+        events = (None if self.get_parameter('use_sim_time').value
+                  else SubscriptionEventCallbacks(liveliness=self.on_collision_liveliness))
+        self.create_subscription(CollisionWarning, 'collision/warning', self.on_warning, ros.WARNING_QOS,
+                                 event_callbacks=events)
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
         self.get_logger().info('alerts play on the sound card' if self.audio
                                else f'no sound card: alerts are written to {self.output_dir}')
@@ -56,19 +69,27 @@ class DriverAlertNode(ros.GuardedNode):
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def on_collision_liveliness(self, info) -> None:
+        if info.alive_count == 0 and not self.silent:
+            self.system_fault(f'collision node down (its liveliness lapsed after '
+                              f'{ros.LIVELINESS_LEASE_S} s)')
+
+    def system_fault(self, what: str) -> None:
+        self.silent = self.degraded = True
+        self.level = CollisionWarning.LEVEL_NONE
+        self.show(f'SYSTEM FAULT: {what}: no warnings can be given')
+        self.sound(DEGRADED_TONE, f'fault_{self.stamp_text(self.now_s())}.wav')
+
     def on_watchdog(self) -> None:
         """The collision node's silence is a fault the driver must hear about."""
         now = self.now_s()
         if self.started_t is None:
             self.started_t = now        # from start-up, the decisions are due too
         since = max(self.started_t, self.last_warning_t)
-        if self.silent or now - since < self.input_timeout_s - self.check_period_s:
+        timeout = self.input_timeout_s if self.last_warning_t > -math.inf else self.startup_timeout_s
+        if self.silent or now - since < timeout - self.check_period_s:
             return
-        self.silent = self.degraded = True
-        self.level = CollisionWarning.LEVEL_NONE
-        self.show(f'SYSTEM FAULT: no collision decision for {now - since:.1f} s (collision node down?): '
-                  'no warnings can be given')
-        self.sound(DEGRADED_TONE, f'fault_{self.stamp_text(now)}.wav')
+        self.system_fault(f'no collision decision for {now - since:.1f} s (collision node down?)')
 
     @staticmethod
     def stamp_text(t: float) -> str:

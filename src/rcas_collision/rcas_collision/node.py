@@ -21,6 +21,7 @@ from collections import Counter, OrderedDict, deque
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 
 from rcas_collision.decision import (
@@ -88,7 +89,7 @@ class CollisionNode(ros.GuardedNode):
                                                      0.1, 10.0)),
             'radio_timeout_s': (2.5, ros.float_param(
                 'No V2X bridge health (1 Hz) for longer: degraded. Live, its liveliness lease '
-                f'({ros.BRIDGE_LEASE_S} s) notices a dead bridge first', 1.1, 30.0)),
+                f'({ros.LIVELINESS_LEASE_S} s) notices a dead bridge first', 1.1, 30.0)),
             'lookahead_s': (0.1, ros.float_param('Decision period looked ahead (0: eq. 3 exactly)', 0.0, 2.0)),
             'use_upper_bound': (False, ros.plain_param(
                 "Judge with the braking prediction's conservative distance (stopping_distance_upper_m)")),
@@ -124,7 +125,10 @@ class CollisionNode(ros.GuardedNode):
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
         self.warning_active = False
-        self.pub = self.create_publisher(CollisionWarning, 'collision/warning', ros.STATE_QOS)
+        # Its liveliness tells the driver alert at once when this node dies or hangs.
+        self.pub = self.create_publisher(CollisionWarning, 'collision/warning', ros.WARNING_QOS)
+        self.create_timer(ros.LIVELINESS_ASSERT_S, self.pub.assert_liveliness,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.denm_pub = self.create_publisher(DenmRequest, 'denm/request', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)

@@ -37,7 +37,8 @@ def test_node_writes_the_tone_on_a_new_warning_and_on_degraded(tmp_path):
             Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False),
             Parameter('input_timeout_s', value=10.0)])          # no system fault while matching
         probe = Node('probe', context=ctx)
-        pub = probe.create_publisher(CollisionWarning, '/t_alert/collision/warning', ros.STATE_QOS)
+        pub = probe.create_publisher(CollisionWarning, '/t_alert/collision/warning', ros.WARNING_QOS)
+        probe.create_timer(0.1, pub.assert_liveliness)           # a collision node alive
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(probe)
@@ -85,18 +86,22 @@ def test_received_denms_are_shown_once_per_event_and_when_they_end(tmp_path):
         probe.destroy_node()
 
 
-def test_silent_decisions_are_a_system_fault_within_the_timeout(tmp_path):
+@pytest.mark.parametrize('how', ['hung', 'dead'])
+def test_silent_decisions_are_a_system_fault_within_the_timeout(tmp_path, how):
+    # hung: alive (its liveliness asserted) but no decisions: input_timeout_s (0.5 here);
+    # dead: the liveliness lapses too: the lease (0.4 s) tells first
     with ros_context() as ctx:
         node = DriverAlertNode(context=ctx, namespace='/t_fault', parameter_overrides=[
-            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False)])
+            Parameter('output_dir', value=str(tmp_path)), Parameter('play', value=False),
+            Parameter('input_timeout_s', value=0.5 if how == 'hung' else 1.0)])
         probe = Node('probe', context=ctx)
-        pub = probe.create_publisher(CollisionWarning, '/t_fault/collision/warning', ros.STATE_QOS)
+        pub = probe.create_publisher(CollisionWarning, '/t_fault/collision/warning', ros.WARNING_QOS)
+        alive = [True]
+        probe.create_timer(0.1, lambda: alive[0] and pub.assert_liveliness())
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(probe)
         assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
-        node.display.clear()
-        node.silent = False                  # a fault while matching is not this test's
 
         def decisions(seconds: float) -> None:
             end = time.monotonic() + seconds
@@ -104,16 +109,22 @@ def test_silent_decisions_are_a_system_fault_within_the_timeout(tmp_path):
                 w = CollisionWarning()
                 w.judged = True
                 pub.publish(w)
-                ex.spin_once(timeout_sec=0.0)
                 spin_until(ex, lambda: False, timeout_s=0.1)
 
         decisions(1.0)
+        assert not node.silent and not node.alerts
+        alive[0] = how == 'hung'
         told = []
         assert spin_until(ex, lambda: node.silent and not told.append(time.time() - node.last_warning_t),
                           timeout_s=2.0)
-        assert 0.4 <= told[0] <= 0.5 + 0.03, told        # within input_timeout_s (0.5), not at once
-        assert node.display[-1].startswith('SYSTEM FAULT: no collision decision for 0.')
-        assert [p.name.split('_')[0] for p in node.alerts][-1:] == ['fault']
+        if how == 'hung':
+            assert 0.4 <= told[0] <= 0.5 + 0.03, told        # within input_timeout_s, not at once
+            assert node.display[-1].startswith('SYSTEM FAULT: no collision decision for 0.')
+        else:
+            assert 0.2 <= told[0] <= 0.4 + 0.15, told        # the lease after the last assertion, DDS's check
+            assert node.display[-1].startswith('SYSTEM FAULT: collision node down (its liveliness lapsed')
+        assert [p.name.split('_')[0] for p in node.alerts] == ['fault']
+        alive[0] = True
         decisions(0.3)
         assert not node.silent and not node.degraded
         node.destroy_node()

@@ -45,15 +45,27 @@ RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
-# The V2X bridge's 1 Hz health. Its liveliness is asserted by the bridge every 0.1 s and
-# expires after BRIDGE_LEASE_S: DDS tells the subscribers that the bridge died or hung
-# within the lease (0.3-0.45 s measured after a kill -9 or SIGSTOP), with no message due.
-BRIDGE_LEASE_S = 0.5
-HEALTH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE,
-                        liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
-                        liveliness_lease_duration=Duration(nanoseconds=int(BRIDGE_LEASE_S * 1e9)))
+# Liveliness of a node that others must not lose silently (the V2X bridge's health, the
+# collision node's warnings): the node asserts it every 0.1 s of wall time from a timer of
+# its executor (MANUAL_BY_TOPIC), and DDS tells the subscribers when it lapses: the node
+# died or hung (0.3-0.45 s after a kill -9 or SIGSTOP with a 0.5 s lease), no message due.
+LIVELINESS_LEASE_S = 0.4
+LIVELINESS_ASSERT_S = 0.1
+
+
+def with_liveliness(qos: QoSProfile) -> QoSProfile:
+    """The same profile with the manual liveliness lease of LIVELINESS_LEASE_S."""
+    return QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                      durability=qos.durability, liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+                      liveliness_lease_duration=Duration(nanoseconds=int(LIVELINESS_LEASE_S * 1e9)))
+
+
+# The V2X bridge's 1 Hz health (v2x/health) and the collision node's warnings, with the
+# liveliness of their publishers.
+HEALTH_QOS = with_liveliness(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                        reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.VOLATILE))
+WARNING_QOS = with_liveliness(STATE_QOS)
 
 # The shared (absolute) topic of the DDS radio medium (replays, several trams in
 # one process): GN packets as rcas_msgs/RadioFrame, the same bytes the UDP and

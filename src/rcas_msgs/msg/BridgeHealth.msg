@@ -1,6 +1,6 @@
 # The V2X bridge's health, published at 1 Hz on v2x/health. The topic's QoS asserts the
-# bridge's liveliness (MANUAL_BY_TOPIC, lease rcas_common.ros.BRIDGE_LEASE_S) from the
-# bridge's 10 Hz CAM check: a crashed or hung bridge is noticed by its subscribers when
+# bridge's liveliness (MANUAL_BY_TOPIC, lease rcas_common.ros.LIVELINESS_LEASE_S) from a
+# 0.1 s wall-clock timer of the bridge: a crashed or hung bridge is noticed by its subscribers when
 # the lease runs out, whether or not a frame was due.
 std_msgs/Header header
 uint32 station_id

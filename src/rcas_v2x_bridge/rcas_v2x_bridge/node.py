@@ -184,7 +184,7 @@ class V2xBridgeNode(ros.GuardedNode):
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(1.0, self.on_health)
         # Liveliness on the wall clock: this executor is running, whatever the ROS time does.
-        self.create_timer(0.1, self.health_pub.assert_liveliness,
+        self.create_timer(ros.LIVELINESS_ASSERT_S, self.health_pub.assert_liveliness,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def security_setup(self, pki_dir: str, mode: str) -> tuple[Identity, Verifier | None, str]:

@@ -32,6 +32,9 @@ _MAX_FRAME = 65535
 OnPacket = Callable[[bytes, float], None]   # (GN packet, arrival time, wall clock)
 
 
+RECEIVE_BUFFER_BYTES = 512 << 10
+
+
 class RadioError(OSError):
     """A medium that cannot be opened (no such interface, no permission)."""
 
@@ -131,7 +134,11 @@ class UdpMulticast(Medium):
             s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, iface)
             s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
             s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)       # one hop, like the air
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+            # Bounded: under a flood the kernel queue is a wait that every other station's
+            # CAMs share. 4 MiB (8 MiB with the kernel's accounting, ~1 KiB per small
+            # datagram) could hold about a second of a 10 000/s flood; 512 KiB holds about
+            # 0.1 s of it, and still ~0.3 s of a full channel (3 000 frames/s) if the reader stalls.
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             s.setblocking(False)
         except OSError as exc:
             raise RadioError(f'cannot join {group}:{port} on {interface_address}: {exc}') from exc
