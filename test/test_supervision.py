@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -54,8 +55,11 @@ def _pid(supervisor: int, exe: str) -> int:
 
 
 def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)   # as systemd's NOTIFY_SOCKET
+    notify.bind(str(tmp_path / 'notify'))
+    notify.setblocking(False)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_for_this_process()), PYTHONUNBUFFERED='1',
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', NOTIFY_SOCKET=str(tmp_path / 'notify'))
     proc = subprocess.Popen([sys.executable, '-m', 'rcas_bringup.tram', '--processes', '--namespace', NS,
                              '-p', f'driver_alert.output_dir:={tmp_path}'],
                             env=env, start_new_session=True, stdout=subprocess.PIPE,
@@ -91,6 +95,15 @@ def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
                     tacho_pub.publish(tacho_speed(t, 0.0))
                 k[0] += 1
             probe.create_timer(0.1, sensors)
+            told_systemd: list[str] = []
+
+            def read_notify() -> None:
+                while True:
+                    try:
+                        told_systemd.append(notify.recv(4096).decode())
+                    except BlockingIOError:
+                        return
+            probe.create_timer(0.1, read_notify)
             ex = SingleThreadedExecutor(context=ctx)
             ex.add_node(probe)
 
@@ -127,6 +140,11 @@ def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+    notify.close()
+    assert told_systemd[0].startswith('READY=1')
+    watchdog = [m for m in told_systemd if m.startswith('WATCHDOG=1')]
+    assert len(watchdog) >= 20                              # once a second while it ran
+    assert all(m.endswith(('STATUS=5 nodes running', 'STATUS=restarting ' + m.rsplit(' ', 1)[-1])) for m in watchdog)
     print('\n'.join(f'{n}: told after {a:.2f} s, judging again after {b:.2f} s' for n, (a, b) in results.items()))
     for node, (told_s, back_s) in results.items():
         assert told_s <= 0.5 + TOLERANCE_S, (node, told_s)

@@ -35,9 +35,10 @@ def notify(message: str) -> bool:
     address = '\0' + path[1:] if path.startswith('@') else path
     try:
         with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC) as s:
+            s.setblocking(False)    # a reader that does not read must never stall the supervisor
             s.connect(address)
             s.sendall(message.encode())
-    except OSError:
+    except OSError:                 # includes BlockingIOError: its queue is full
         return False
     return True
 

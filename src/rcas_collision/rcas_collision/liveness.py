@@ -41,7 +41,7 @@ class Liveness:
         self.health_s = -math.inf
         self.radio_ok = True
         self.radio_status = ''
-        self.bridge_alive: bool | None = None    # liveliness: None = not watched (replays)
+        self.down: set[str] = set()              # nodes whose liveliness lapsed (live only)
 
     def _start(self, t: float) -> None:
         if self.started_s is None:
@@ -60,14 +60,21 @@ class Liveness:
         self.health_s = t
         self.radio_ok, self.radio_status = radio_ok, status
 
-    def liveliness(self, alive: bool) -> None:
-        self.bridge_alive = alive
+    def liveliness(self, node: str, alive: bool) -> None:
+        """DDS says the publisher of an input (estimator, braking node, V2X bridge) lapsed or is back."""
+        if alive:
+            self.down.discard(node)
+        else:
+            self.down.add(node)
 
     def _late(self, now: float, last: float, timeout: float) -> bool:
         return now - last >= timeout - self.config.check_period_s
 
     def inputs_problem(self, now: float) -> str | None:
         """The estimate or the prediction has stopped (None before the first input)."""
+        for node in ('estimator', 'braking node'):
+            if node in self.down:
+                return f'system fault: {node} down (its liveliness lapsed)'
         if self.started_s is None:
             return None
         c = self.config
@@ -81,7 +88,7 @@ class Liveness:
 
     def radio_problem(self, now: float) -> str | None:
         """The bridge is down, silent or says its radio does not work."""
-        if self.bridge_alive is False:
+        if 'V2X bridge' in self.down:
             return 'system fault: V2X bridge down (its liveliness lapsed)'
         if self.started_s is None:
             return None

@@ -21,7 +21,6 @@ from collections import Counter, OrderedDict, deque
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 
 from rcas_collision.decision import (
@@ -126,25 +125,27 @@ class CollisionNode(ros.GuardedNode):
         self.last: Decision | None = None
         self.warning_active = False
         # Its liveliness tells the driver alert at once when this node dies or hangs.
-        self.pub = self.create_publisher(CollisionWarning, 'collision/warning', ros.WARNING_QOS)
-        self.create_timer(ros.LIVELINESS_ASSERT_S, self.pub.assert_liveliness,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.pub = ros.live_publisher(self, CollisionWarning, 'collision/warning', ros.WARNING_QOS)
         self.denm_pub = self.create_publisher(DenmRequest, 'denm/request', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
+        # Live, a dead or hung estimator, braking node or bridge is noticed by the liveliness
+        # lease of its topic (wall clock). Replays (sim time) run every node in one process
+        # and judge silence on the recording's clock alone, so that a replay stays deterministic.
+        self.sim_time = self.get_parameter('use_sim_time').value
+
+        def watch(node: str):
+            return None if self.sim_time else SubscriptionEventCallbacks(
+                liveliness=lambda info: self.on_liveliness(node, info.alive_count > 0))
+        self.create_subscription(TramState, 'state', self.on_state, ros.LIVE_STATE_QOS,
+                                 event_callbacks=watch('estimator'))
         self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction,
-                                 ros.STATE_QOS)
+                                 ros.LIVE_STATE_QOS, event_callbacks=watch('braking node'))
         self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.CAM_QOS)
         # stations whose DENM says they brake -> until when (reference time + validity)
         self.braking_until: dict[int, float] = {}
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
-        # Live, a bridge that dies or hangs is noticed by its liveliness lease (wall clock).
-        # Replays (sim time) run every node in one process and judge the 1 Hz health on the
-        # recording's clock alone, so that a replay stays deterministic.
-        self.sim_time = self.get_parameter('use_sim_time').value
-        events = None if self.sim_time else SubscriptionEventCallbacks(liveliness=self.on_bridge_liveliness)
         self.create_subscription(BridgeHealth, 'v2x/health', self.on_health, ros.HEALTH_QOS,
-                                 event_callbacks=events)
+                                 event_callbacks=watch('V2X bridge'))
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(check_period_s, self.on_watchdog)
 
@@ -154,12 +155,11 @@ class CollisionNode(ros.GuardedNode):
     def on_health(self, h: BridgeHealth) -> None:
         self.liveness.health(self.now_s(), h.radio_ok, h.status)
 
-    def on_bridge_liveliness(self, info) -> None:
-        alive = info.alive_count > 0
-        self.liveness.liveliness(alive)
+    def on_liveliness(self, node: str, alive: bool) -> None:
+        self.liveness.liveliness(node, alive)
         if not alive:
-            self.counts['bridge liveliness lost'] += 1
-            self.publish_degraded(self.now_s(), self.liveness.radio_problem(self.now_s()))
+            self.counts[f'{node} liveliness lost'] += 1
+            self.publish_degraded(self.now_s(), self.liveness.problem(self.now_s()))
 
     def on_state(self, state: TramState) -> None:
         self.liveness.state(self.now_s())

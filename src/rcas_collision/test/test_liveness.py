@@ -49,10 +49,12 @@ def test_a_silent_bridge_a_lapsed_lease_and_a_radio_fault():
     assert live.problem(2.6) == 'radio fault: 3 frames refused by the udp medium in the last second'
     live.health(3.5, True, '')
     assert live.problem(3.6) is None
-    live.liveliness(False)                  # DDS: the bridge's lease ran out
+    live.liveliness('V2X bridge', False)    # DDS: the bridge's lease ran out
     assert live.problem(3.6) == 'system fault: V2X bridge down (its liveliness lapsed)'
-    live.liveliness(True)
+    live.liveliness('V2X bridge', True)
     assert live.problem(3.7) is None
+    live.liveliness('estimator', False)     # before its 0.5 s of silence
+    assert live.problem(3.7) == 'system fault: estimator down (its liveliness lapsed)'
 
 
 def test_a_bridge_never_heard_is_a_fault_after_the_radio_timeout():

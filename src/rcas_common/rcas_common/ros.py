@@ -60,12 +60,23 @@ def with_liveliness(qos: QoSProfile) -> QoSProfile:
                       liveliness_lease_duration=Duration(nanoseconds=int(LIVELINESS_LEASE_S * 1e9)))
 
 
-# The V2X bridge's 1 Hz health (v2x/health) and the collision node's warnings, with the
-# liveliness of their publishers.
+# The decision's inputs and outputs whose publishers carry that liveliness: the estimate,
+# the braking prediction, the bridge's 1 Hz health (v2x/health) and the warnings.
 HEALTH_QOS = with_liveliness(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                         reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.VOLATILE))
 WARNING_QOS = with_liveliness(STATE_QOS)
+LIVE_STATE_QOS = with_liveliness(STATE_QOS)
+
+
+def live_publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """A publisher whose liveliness the node asserts every LIVELINESS_ASSERT_S of wall time
+    (from a timer of its executor, so a hung executor lapses too)."""
+    from rclpy.clock import Clock, ClockType
+
+    pub = node.create_publisher(msg_type, topic, qos)
+    node.create_timer(LIVELINESS_ASSERT_S, pub.assert_liveliness, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return pub
 
 # The shared (absolute) topic of the DDS radio medium (replays, several trams in
 # one process): GN packets as rcas_msgs/RadioFrame, the same bytes the UDP and
