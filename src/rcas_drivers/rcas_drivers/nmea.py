@@ -280,3 +280,31 @@ class ClockMonitor:
             return (f'system clock {"ahead of" if o > 0 else "behind"} the GNSS receiver by {abs(o) * 1e3:.0f} ms '
                     f'(> {self.max_offset_s * 1e3:.0f} ms): CAM times would be wrong')
         return None
+
+
+def _ddmm(value: float, positive: str, negative: str, degree_digits: int) -> tuple[str, str]:
+    hemisphere = positive if value >= 0 else negative
+    value = abs(value)
+    degrees = int(value)
+    minutes = (value - degrees) * 60.0
+    if round(minutes, 5) >= 60.0:
+        degrees, minutes = degrees + 1, 0.0
+    return f'{degrees:0{degree_digits}d}{minutes:08.5f}', hemisphere
+
+
+def epoch_sentences(t_unix: float, lat_deg: float, lon_deg: float, speed_mps: float, course_deg: float,
+                    quality: int = 4, std_m: float = 0.05, talker: str = 'GN') -> list[str]:
+    """The RMC, GGA and GST sentences a receiver sends for one epoch (a receiver simulator
+    for live tests and benches; the driver reads them back)."""
+    t = dt.datetime.fromtimestamp(t_unix, dt.timezone.utc)
+    hhmmss = t.strftime('%H%M%S') + f'.{t.microsecond // 10000:02d}'
+    lat, ns = _ddmm(lat_deg, 'N', 'S', 2)
+    lon, ew = _ddmm(lon_deg, 'E', 'W', 3)
+    knots = f'{speed_mps / KNOTS:.3f}'
+    rmc = pynmea2.RMC(talker, 'RMC', (hhmmss, 'A', lat, ns, lon, ew, knots, f'{course_deg % 360:.1f}',
+                                      t.strftime('%d%m%y'), '', '', 'R' if quality in (4, 5) else 'A', 'V'))
+    gga = pynmea2.GGA(talker, 'GGA', (hhmmss, lat, ns, lon, ew, str(quality), '12', '0.8', '250.0', 'M',
+                                      '45.0', 'M', '1.0' if quality in (2, 4, 5) else '', '0000' if quality in (2, 4, 5) else ''))
+    gst = pynmea2.GST(talker, 'GST', (hhmmss, f'{std_m:.3f}', f'{std_m:.3f}', f'{std_m:.3f}', '0.0',
+                                      f'{std_m:.3f}', f'{std_m:.3f}', f'{2 * std_m:.3f}'))
+    return [str(rmc), str(gga), str(gst)]

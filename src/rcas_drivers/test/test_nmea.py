@@ -106,3 +106,17 @@ def test_clock_offset_is_reported_above_50_ms():
     assert ok.offset_s == pytest.approx(0.03) and ok.problem() is None
     assert late.problem() == ('system clock ahead of the GNSS receiver by 250 ms (> 50 ms): '
                               'CAM times would be wrong')
+
+
+def test_simulated_epochs_read_back():
+    from rcas_drivers.nmea import epoch_sentences
+
+    lines = []
+    for k in range(3):
+        lines += epoch_sentences(1_700_000_000.0 + 0.1 * k, 49.8209 - 0.001 * k, -18.2625, 10.0, 90.0)
+    a, fixes = run(lines)
+    assert not a.rejected and len(fixes) == 3
+    assert [round(f.t_unix - 1_700_000_000.0, 2) for f in fixes] == [0.0, 0.1, 0.2]
+    assert fixes[2].latitude_deg == pytest.approx(49.8189, abs=1e-7)
+    assert fixes[2].longitude_deg == pytest.approx(-18.2625, abs=1e-7)
+    assert fixes[2].status == STATUS_GBAS_FIX and fixes[2].covariance[0] == pytest.approx(0.05 ** 2)
