@@ -7,7 +7,6 @@ clock, as on the tram) warns when eq. 3 with the deployed margins becomes true.
 from __future__ import annotations
 
 import os
-import socket
 import time
 
 import can
@@ -16,6 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from rcas_bringup.live import StandingTram
 from rcas_bringup.tram import graph_in_process
 from rcas_common import ros
 from rcas_common.track_map import default_map_path, load_map
@@ -23,12 +23,6 @@ from rcas_drivers.gnss_node import GnssDriverNode
 from rcas_drivers.nmea import epoch_sentences
 from rcas_drivers.tacho_node import TachoDriverNode
 from rcas_msgs.msg import CollisionWarning, TramState
-from rcas_v2x_bridge.cam_codec import CamFields
-from rcas_v2x_bridge.its import generation_delta_time
-from rcas_v2x_bridge.pki import test_pki
-from rcas_v2x_bridge.radio import DEFAULT_GROUP
-from rcas_v2x_bridge.security import Signer
-from rcas_v2x_bridge.station import cam_packet
 
 NS = '/t_drv'
 LEADER = 1002
@@ -37,15 +31,11 @@ SPEED_MPS = 10.0
 
 def test_nmea_and_can_drivers_feed_the_live_graph_to_a_warning(tmp_path):
     track = load_map(default_map_path())
-    leader = track.point_at('depot_1', 400.0)
     port = 19500 + os.getpid() % 400
+    leader = StandingTram(LEADER, track, 'depot_1', 400.0, port)
     channel = f'rcas_drv_{os.getpid()}'
     master, slave = os.openpty()
     bus = can.Bus(interface='virtual', channel=channel)
-    radio = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    radio.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
-    radio.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
-    signer = Signer(test_pki().ticket(LEADER))
     overrides = {'v2x_bridge': ['radio:=udp', f'radio_port:={port}', 'security:=strict'],
                  'driver_alert': [f'output_dir:={tmp_path}']}
     warnings: list[CollisionWarning] = []
@@ -61,7 +51,7 @@ def test_nmea_and_can_drivers_feed_the_live_graph_to_a_warning(tmp_path):
         for n in (gnss, tacho, probe):
             executor.add_node(n)
         t0 = time.time()
-        next_fix = next_speed = next_cam = t0
+        next_fix = next_speed = t0
         try:
             while time.time() - t0 < 30.0 and not any(w.level == CollisionWarning.LEVEL_WARNING for w in warnings):
                 now = time.time()
@@ -77,14 +67,7 @@ def test_nmea_and_can_drivers_feed_the_live_graph_to_a_warning(tmp_path):
                     bus.send(can.Message(arbitration_id=0x0CFE6CEE, is_extended_id=True,
                                          data=bytes(6) + int(speed * 3.6 * 256).to_bytes(2, 'little')))
                     next_speed += 0.05
-                if now >= next_cam:                           # the standing leader: 1 Hz (ETSI)
-                    cam = CamFields(LEADER, 11, generation_delta_time(now), leader.latitude_deg,
-                                    leader.longitude_deg, position_confidence_m=1.0,
-                                    heading_deg=leader.heading_deg, speed_mps=0.0, vehicle_length_m=15.1,
-                                    vehicle_width_m=2.48, longitudinal_acceleration_mps2=0.0,
-                                    vehicle_role='publicTransport')
-                    radio.sendto(cam_packet(cam, now, signer), (DEFAULT_GROUP, port))
-                    next_cam += 1.0
+                leader.tick(now)                              # the standing leader: 1 Hz (ETSI)
                 executor.spin_once(timeout_sec=0.005)
             fixes, readings = gnss.fixes, tacho.readings
             rejected = {**gnss.assembler.rejected, **tacho.decoder.rejected}
@@ -93,7 +76,7 @@ def test_nmea_and_can_drivers_feed_the_live_graph_to_a_warning(tmp_path):
                 executor.remove_node(n)
                 n.destroy_node()
             bus.shutdown()
-            radio.close()
+            leader.close()
             os.close(master)
             os.close(slave)
     warned = [w for w in warnings if w.level == CollisionWarning.LEVEL_WARNING]

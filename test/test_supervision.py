@@ -61,7 +61,7 @@ def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_for_this_process()), PYTHONUNBUFFERED='1',
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', NOTIFY_SOCKET=str(tmp_path / 'notify'))
     proc = subprocess.Popen([sys.executable, '-m', 'rcas_bringup.tram', '--processes', '--namespace', NS,
-                             '-p', f'driver_alert.output_dir:={tmp_path}'],
+                             '-p', f'driver_alert.output_dir:={tmp_path}', '-p', f'recorder.output_dir:={tmp_path}/rec'],
                             env=env, start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     out = Output(proc)
@@ -144,7 +144,7 @@ def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
     assert told_systemd[0].startswith('READY=1')
     watchdog = [m for m in told_systemd if m.startswith('WATCHDOG=1')]
     assert len(watchdog) >= 20                              # once a second while it ran
-    assert all(m.endswith(('STATUS=5 nodes running', 'STATUS=restarting ' + m.rsplit(' ', 1)[-1])) for m in watchdog)
+    assert all(m.endswith(('STATUS=6 nodes running', 'STATUS=restarting ' + m.rsplit(' ', 1)[-1])) for m in watchdog)
     print('\n'.join(f'{n}: told after {a:.2f} s, judging again after {b:.2f} s' for n, (a, b) in results.items()))
     for node, (told_s, back_s) in results.items():
         assert told_s <= 0.5 + TOLERANCE_S, (node, told_s)

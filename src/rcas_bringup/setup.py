@@ -26,6 +26,7 @@ setup(
             'rcas_replay = rcas_bringup.replay:main',
             'rcas_scenario = rcas_bringup.scenario:main',
             'rcas_fieldtests = rcas_bringup.fieldtests:main',
+            'recorder_node = rcas_bringup.recorder:main',
         ],
     },
 )

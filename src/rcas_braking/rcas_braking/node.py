@@ -82,7 +82,7 @@ class BrakingNode(ros.GuardedNode):
             f'initial torque {self.torque_mode}')
         self.counts: Counter[str] = Counter()
         self.last_error = ''
-        self.pub = ros.live_publisher(self, BrakingPrediction, 'braking/prediction', ros.LIVE_STATE_QOS)
+        self.pub = self.create_publisher(BrakingPrediction, 'braking/prediction', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_timer(1.0, self.on_diagnostics)

@@ -41,6 +41,7 @@ OUTPUT_TOPICS = (
     ('denm/request', 'rcas_msgs/msg/DenmRequest'),
     ('v2x/cam_received', 'rcas_msgs/msg/Cam'),
     ('v2x/denm_received', 'rcas_msgs/msg/Denm'),
+    ('v2x/health', 'rcas_msgs/msg/BridgeHealth'),
     (ros.RADIO_FRAME_TOPIC, 'rcas_msgs/msg/RadioFrame'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 )
@@ -165,7 +166,10 @@ class GraphReplay:
             start_at_wall_s: With rate > 0, start playing at this wall-clock (Unix) time,
                 so that graphs in several processes replay in step.
         """
-        messages = [m for m in read_bag(bag) if m.topic not in exclude]
+        # A bag recorded on a tram (the incident recorder) holds the graph's outputs too:
+        # they are what the replay is compared with, never fed back into the graph.
+        outputs = set(record or {}) - {ros.RADIO_FRAME_TOPIC}      # the radio is an input too
+        messages = [m for m in read_bag(bag) if m.topic not in exclude and m.topic not in outputs]
         if not messages:
             raise ReplayError(f'bag {bag} has no messages')
         topics = {m.topic: m.msgtype for m in messages}

@@ -1,7 +1,10 @@
-"""Entry script: start the RCAS nodes of one tram (four, and the driver alert).
+"""Entry script: start the RCAS nodes of one tram (four, the driver alert, the recorder).
 
     rcas_tram [--namespace /tram_1] [--params config/tram.yaml] [--processes]
-              [--use-sim-time] [-p node.param:=value ...]
+              [--use-sim-time] [--no-recorder] [-p node.param:=value ...]
+
+The incident recorder (rcas_bringup.recorder) writes to ``recordings/`` (its
+``output_dir``) and keeps +-60 s around every WARNING and fall into degraded.
 
 By default all nodes run in this process on one SingleThreadedExecutor.
 With ``--processes`` each node runs in its own process, started from its
@@ -39,6 +42,10 @@ NODES = (
     ('rcas_collision', 'collision_node', 'collision', 'rcas_collision.node:CollisionNode'),
     ('rcas_collision', 'driver_alert_node', 'driver_alert', 'rcas_collision.alert_node:DriverAlertNode'),
 )
+
+
+# Every tram on the line records (rcas_tram); replays and closed loops do not.
+RECORDER = ('rcas_bringup', 'recorder_node', 'recorder', 'rcas_bringup.recorder:RecorderNode')
 
 
 def default_params_file() -> Path:
@@ -89,7 +96,8 @@ def ros_args(namespace: str, params_file: Path | None, use_sim_time: bool,
 
 
 def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | None = None,
-                 use_sim_time: bool = False, overrides: dict[str, Sequence[str]] | None = None) -> list[Any]:
+                 use_sim_time: bool = False, overrides: dict[str, Sequence[str]] | None = None,
+                 recorder: bool = False) -> list[Any]:
     """Create the nodes of one tram in a context (for one executor).
 
     Args:
@@ -98,12 +106,13 @@ def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | N
         params_file: Parameter YAML (default: the bundled config/tram.yaml).
         use_sim_time: Drive the nodes' clocks from /clock (bag replay).
         overrides: Per node name, 'param:=value' strings applied after the file.
+        recorder: Also the incident recorder (a tram on the line; not replays).
     """
     import importlib
 
     params_file = params_file or default_params_file()
     nodes = []
-    for _pkg, _exe, name, target in NODES:
+    for _pkg, _exe, name, target in graph_nodes(recorder):
         module, cls = target.split(':')
         node_class = getattr(importlib.import_module(module), cls)
         items = (overrides or {}).get(name, ())
@@ -116,10 +125,14 @@ def create_nodes(context: Any, namespace: str = '/tram_1', params_file: Path | N
     return nodes
 
 
+def graph_nodes(recorder: bool) -> tuple[tuple[str, str, str, str], ...]:
+    return NODES + ((RECORDER,) if recorder else ())
+
+
 @contextmanager
 def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None, use_sim_time: bool = False,
                      overrides: Mapping[str, Sequence[str]] | None = None,
-                     domain_id: int | None = None) -> Iterator[tuple[Any, Any, list[Any]]]:
+                     domain_id: int | None = None, recorder: bool = False) -> Iterator[tuple[Any, Any, list[Any]]]:
     """One tram's nodes in a context of their own on one SingleThreadedExecutor:
     (context, executor, nodes); destroyed and shut down on leaving.
 
@@ -133,7 +146,7 @@ def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None
     rclpy.init(args=[], context=context, domain_id=domain_id)
     nodes: list[Any] = []
     try:
-        nodes = create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}))
+        nodes = create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}), recorder)
         executor = SingleThreadedExecutor(context=context)
         for n in nodes:
             executor.add_node(n)
@@ -250,7 +263,7 @@ def driver_alert_down(alerts_dir: Path, reason: str) -> None:
 
 
 def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
-                  overrides: dict[str, list[str]], policy: RestartPolicy | None = None) -> int:
+                  overrides: dict[str, list[str]], recorder: bool = True, policy: RestartPolicy | None = None) -> int:
     """Supervise one process per node: restart a node that ends, with back-off; give up
     on a crash loop or a refused configuration (then stop every node and return its code).
 
@@ -265,13 +278,14 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
     # Explicit handlers: a shell starts background jobs with SIGINT ignored, and a
     # service manager stops with SIGTERM; both must still bring the children down.
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    supervision = Supervision([n[2] for n in NODES], policy)
+    nodes = graph_nodes(recorder)
+    supervision = Supervision([n[2] for n in nodes], policy)
     children: dict[str, subprocess.Popen] = {}
     pending: dict[str, float] = {}           # node -> restart time (monotonic)
     # Override files live as long as the supervisor: a restarted node reads them again.
-    files = {name: override_file(name, overrides[name]) for *_, name, _ in NODES if overrides.get(name)}
+    files = {name: override_file(name, overrides[name]) for *_, name, _ in nodes if overrides.get(name)}
     commands = {name: executable(pkg, exe) + ros_args(namespace, params_file, use_sim_time, files.get(name))
-                for pkg, exe, name, _ in NODES}
+                for pkg, exe, name, _ in nodes}
     diagnostics = None
     alerts_dir = Path(file_parameter(params_file, overrides, 'driver_alert', 'output_dir', 'out/alerts'))
 
@@ -323,7 +337,7 @@ def run_processes(namespace: str, params_file: Path, use_sim_time: bool,
 
 
 def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
-                   overrides: dict[str, list[str]]) -> int:
+                   overrides: dict[str, list[str]], recorder: bool = True) -> int:
     from rclpy.exceptions import InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
 
@@ -331,7 +345,8 @@ def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
     from rcas_common.track_map import TrackMapError
 
     try:
-        with graph_in_process(namespace, params_file, use_sim_time, overrides) as (_, executor, _nodes):
+        with graph_in_process(namespace, params_file, use_sim_time, overrides,
+                              recorder=recorder) as (_, executor, _nodes):
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -348,7 +363,7 @@ MAP_NODES = ('estimator', 'braking', 'collision')
 def parse_overrides(items: Sequence[str]) -> dict[str, list[str]]:
     """'node.param:=value' -> {'node': ['param:=value']}; 'map_file:=FILE' -> every map node."""
     out: dict[str, list[str]] = {}
-    names = {n[2] for n in NODES}
+    names = {n[2] for n in graph_nodes(True)}
     for item in items:
         if item.startswith('map_file:='):
             for node in MAP_NODES:
@@ -370,13 +385,14 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument('--params', type=Path, default=None, help='parameter YAML (default: bundled)')
     parser.add_argument('--processes', action='store_true', help='one process per node')
     parser.add_argument('--use-sim-time', action='store_true', help='clock from /clock (bag replay)')
+    parser.add_argument('--no-recorder', action='store_true', help='without the incident recorder')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.PARAM:=VALUE',
                         help='a node parameter; map_file:=FILE (no node) sets the map of every node')
     ns = parser.parse_args(args)
     params = ns.params or default_params_file()
     overrides = parse_overrides(ns.param)
     run = run_processes if ns.processes else run_in_process
-    return run(ns.namespace, params, ns.use_sim_time, overrides)
+    return run(ns.namespace, params, ns.use_sim_time, overrides, not ns.no_recorder)
 
 
 if __name__ == '__main__':

@@ -44,7 +44,8 @@ def test_processes_mode_runs_four_nodes_and_stops_on_sigint(tmp_path):
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([sys.executable, '-m', 'rcas_bringup.tram', '--processes',
                              '--namespace', '/t_proc', '-p', 'estimator.station_id:=42',
-                             '-p', f'driver_alert.output_dir:={tmp_path}'],   # its degraded tone
+                             '-p', f'driver_alert.output_dir:={tmp_path}',    # its degraded tone
+                             '-p', f'recorder.output_dir:={tmp_path}/rec'],
                             env=env, start_new_session=True)
     try:
         with ros_context() as ctx:
@@ -66,9 +67,12 @@ def test_processes_mode_runs_four_nodes_and_stops_on_sigint(tmp_path):
             probe.destroy_node()
         os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
         assert proc.wait(timeout=20) == 0
-        time.sleep(0.2)
-        ps = subprocess.run(['pgrep', '-g', str(proc.pid)], capture_output=True, text=True)
+        deadline = time.monotonic() + 2.0                 # the recorder's writer is a grandchild
+        while (ps := subprocess.run(['pgrep', '-g', str(proc.pid)], capture_output=True, text=True)).stdout.strip() \
+                and time.monotonic() < deadline:
+            time.sleep(0.1)
         assert ps.stdout.strip() == '', f'children left: {ps.stdout}'
+        assert list((tmp_path / 'rec' / 'segments').iterdir())    # the recorder wrote its last segment
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

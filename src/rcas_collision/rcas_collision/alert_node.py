@@ -44,7 +44,7 @@ class DriverAlertNode(ros.GuardedNode):
         })
         self.input_timeout_s = p['input_timeout_s']
         self.startup_timeout_s = p['startup_timeout_s']
-        self.check_period_s = min(0.05, self.input_timeout_s / 10.0)
+        self.check_period_s = min(0.1, self.input_timeout_s / 5.0)
         self.last_warning_t = -math.inf
         self.started_t: float | None = None
         self.silent = False         # the decisions stopped: the driver has been told

@@ -111,6 +111,8 @@ class CollisionNode(ros.GuardedNode):
         self.length_m = p['vehicle_length_m']
         self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
         self.input_timeout_s = p['input_timeout_s']
+        # one 20 Hz timer checks the inputs and asserts the warnings' liveliness: a timeout is
+        # declared up to one period early (never late); live, the bridge's lease tells sooner
         check_period_s = min(0.05, self.input_timeout_s / 10.0)
         self.liveness = Liveness(LivenessConfig(p['input_timeout_s'], p['radio_timeout_s'], check_period_s))
         self.last_published_t = -math.inf
@@ -128,18 +130,19 @@ class CollisionNode(ros.GuardedNode):
         self.pub = ros.live_publisher(self, CollisionWarning, 'collision/warning', ros.WARNING_QOS)
         self.denm_pub = self.create_publisher(DenmRequest, 'denm/request', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # Live, a dead or hung estimator, braking node or bridge is noticed by the liveliness
-        # lease of its topic (wall clock). Replays (sim time) run every node in one process
-        # and judge silence on the recording's clock alone, so that a replay stays deterministic.
+        # Live, a dead or hung V2X bridge is noticed by the liveliness lease of its 1 Hz health
+        # (wall clock); the 10 Hz estimate and prediction by their silence (input_timeout_s). A
+        # lease per 10 Hz input would cost the busy one-process graph ~7 % of a core under a
+        # radio flood (rclpy event handlers): measured, not worth 0.1 s. Replays (sim time) run
+        # every node in one process and judge silence on the recording's clock alone, so that
+        # a replay stays deterministic.
         self.sim_time = self.get_parameter('use_sim_time').value
 
         def watch(node: str):
             return None if self.sim_time else SubscriptionEventCallbacks(
                 liveliness=lambda info: self.on_liveliness(node, info.alive_count > 0))
-        self.create_subscription(TramState, 'state', self.on_state, ros.LIVE_STATE_QOS,
-                                 event_callbacks=watch('estimator'))
-        self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction,
-                                 ros.LIVE_STATE_QOS, event_callbacks=watch('braking node'))
+        self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
+        self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction, ros.STATE_QOS)
         self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.CAM_QOS)
         # stations whose DENM says they brake -> until when (reference time + validity)
         self.braking_until: dict[int, float] = {}
@@ -306,7 +309,9 @@ class CollisionNode(ros.GuardedNode):
         self.warning_active = warning
 
     def on_watchdog(self) -> None:
-        """Fail loud: without a live input the decision says it cannot judge, at 10 Hz."""
+        """Fail loud: without a live input the decision says it cannot judge, at 10 Hz. Live,
+        this timer also keeps the warnings' liveliness: alive even between decisions."""
+        self.pub.assert_liveliness()
         now = self.now_s()
         problem = self.liveness.problem(now)
         if problem is None or now - self.last_published_t < 0.1 - 1e-6:

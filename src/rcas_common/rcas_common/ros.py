@@ -45,10 +45,10 @@ RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 
-# Liveliness of a node that others must not lose silently (the V2X bridge's health, the
-# collision node's warnings): the node asserts it every 0.1 s of wall time from a timer of
-# its executor (MANUAL_BY_TOPIC), and DDS tells the subscribers when it lapses: the node
-# died or hung (0.3-0.45 s after a kill -9 or SIGSTOP with a 0.5 s lease), no message due.
+# Liveliness of a node that others must not lose silently (the V2X bridge's 1 Hz health,
+# the collision node's warnings): every message asserts it (MANUAL_BY_TOPIC), and a 0.1 s
+# timer of the node's executor too, and DDS tells the subscribers when it lapses: the node
+# died or hung (0.3-0.45 s after a kill -9 or SIGSTOP), without waiting for a late message.
 LIVELINESS_LEASE_S = 0.4
 LIVELINESS_ASSERT_S = 0.1
 
@@ -60,23 +60,24 @@ def with_liveliness(qos: QoSProfile) -> QoSProfile:
                       liveliness_lease_duration=Duration(nanoseconds=int(LIVELINESS_LEASE_S * 1e9)))
 
 
-# The decision's inputs and outputs whose publishers carry that liveliness: the estimate,
-# the braking prediction, the bridge's 1 Hz health (v2x/health) and the warnings.
+# The topics whose publishers carry that liveliness: the bridge's health and the warnings.
 HEALTH_QOS = with_liveliness(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                         reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.VOLATILE))
 WARNING_QOS = with_liveliness(STATE_QOS)
-LIVE_STATE_QOS = with_liveliness(STATE_QOS)
 
 
-def live_publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
-    """A publisher whose liveliness the node asserts every LIVELINESS_ASSERT_S of wall time
-    (from a timer of its executor, so a hung executor lapses too)."""
+def live_publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile, assert_s: float | None = None) -> Any:
+    """A publisher with a liveliness lease. Each message asserts it; a topic that may go
+    quieter than the lease (the bridge's 1 Hz health) is also asserted every ``assert_s`` of
+    wall time from a timer of the node's executor, so a hung executor lapses too."""
     from rclpy.clock import Clock, ClockType
 
     pub = node.create_publisher(msg_type, topic, qos)
-    node.create_timer(LIVELINESS_ASSERT_S, pub.assert_liveliness, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    if assert_s is not None:
+        node.create_timer(assert_s, pub.assert_liveliness, clock=Clock(clock_type=ClockType.STEADY_TIME))
     return pub
+
 
 # The shared (absolute) topic of the DDS radio medium (replays, several trams in
 # one process): GN packets as rcas_msgs/RadioFrame, the same bytes the UDP and

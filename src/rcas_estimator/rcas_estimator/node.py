@@ -46,7 +46,7 @@ class EstimatorNode(ros.GuardedNode):
         self.station_id = p['station_id']
         self.frame_id = track_map.report.crs
         self.published = 0
-        self.pub = ros.live_publisher(self, TramState, 'state', ros.LIVE_STATE_QOS)   # watched by collision
+        self.pub = self.create_publisher(TramState, 'state', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(NavSatFix, 'gnss/fix', self.on_fix, ros.SENSOR_QOS)
         self.create_subscription(TwistStamped, 'tacho/twist', self.on_speed, ros.SENSOR_QOS)

@@ -152,7 +152,10 @@ class V2xBridgeNode(ros.GuardedNode):
         self.cam_in = self.create_publisher(Cam, 'v2x/cam_received', ros.CAM_QOS)
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.health_pub = self.create_publisher(BridgeHealth, 'v2x/health', ros.HEALTH_QOS)
+        # its liveliness is asserted by the 10 Hz CAM check (on_cam_check): this executor runs
+        self.health_pub = ros.live_publisher(self, BridgeHealth, 'v2x/health', ros.HEALTH_QOS)
+        # every frame taken off a live medium (after flood control), for the incident recorder
+        self.heard_pub = self.create_publisher(RadioFrame, 'v2x/frames_heard', ros.RADIO_QOS)
         self.dds_frames_received = 0
         self.send_errors_before = 0
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
@@ -183,9 +186,6 @@ class V2xBridgeNode(ros.GuardedNode):
         self.create_timer(0.1, self.on_denm_repeat)
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(1.0, self.on_health)
-        # Liveliness on the wall clock: this executor is running, whatever the ROS time does.
-        self.create_timer(ros.LIVELINESS_ASSERT_S, self.health_pub.assert_liveliness,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def security_setup(self, pki_dir: str, mode: str) -> tuple[Identity, Verifier | None, str]:
         """Own ticket and the verifier, from pki_dir or the built-in test PKI."""
@@ -242,6 +242,7 @@ class V2xBridgeNode(ros.GuardedNode):
         return '', ''
 
     def on_cam_check(self) -> None:
+        self.health_pub.assert_liveliness()
         t = self.now_s()
         reason, problem = self.own_state_problem(t)
         if reason != self.withheld_reason:
@@ -301,6 +302,10 @@ class V2xBridgeNode(ros.GuardedNode):
             item = self.inbox.take(time.time())
             if item is None:
                 return
+            heard = RadioFrame()
+            heard.header.stamp = ros.to_stamp(self.now_s())
+            heard.data = item[1]
+            self.heard_pub.publish(heard)
             self.on_packet(item[1], item[0])
 
     def log_rejection(self, r: Rejection) -> None:
