@@ -187,7 +187,8 @@ def main() -> None:
             continue
         replay_out = out / 'replayed' / bag.name
         r = subprocess.run([sys.executable, '-m', 'rcas_bringup.replay', str(bag), '--namespace', NS,
-                            '--out', str(replay_out)], capture_output=True, text=True)
+                            '--out', str(replay_out), '-p', f'driver_alert.output_dir:={out}/replayed_alerts'],
+                           capture_output=True, text=True)
         if r.returncode != 0:
             print(f'{bag.name}: replay failed: {r.stderr[-500:]}')
             continue

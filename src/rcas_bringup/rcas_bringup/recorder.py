@@ -8,8 +8,8 @@ segments; a protected window around every WARNING and every fall into degraded.
                                       are compared, not played)
 
 The subscriptions take the serialized messages (no decoding, except the decision's to
-see an incident) and hand them through a bounded queue to a writer in a process of its
-own (spawned): writing MCAP is Python work, and in a thread it would hold the GIL the
+see an incident); every 0.1 s they go as one batch through a bounded queue to a writer
+in a process of its own (spawned): writing MCAP is Python work, and in a thread it would hold the GIL the
 graph's executor needs. A callback costs a queue put, never a disk write, and when the
 writer cannot keep up messages are dropped and counted rather than the executor held. /diagnostics at 1 Hz: messages,
 dropped, the callbacks' cost (max and p99, µs), segments and incidents kept.
@@ -28,6 +28,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, NavSatFix
 
@@ -77,8 +78,8 @@ class RecorderNode(ros.GuardedNode):
             'max_total_mb': (500.0, ros.float_param('The segments stay below this size', 1.0, 1e6)),
             'max_age_s': (3600.0, ros.float_param('Segments older than this go', 10.0, 1e7)),
             'window_s': (60.0, ros.float_param('An incident keeps this much before and after it', 1.0, 3600.0)),
-            'queue_size': (100_000, ros.int_param('Messages waiting for the writer (more are dropped)',
-                                                  100, 10_000_000)),
+            'queue_size': (1000, ros.int_param('Batches (0.1 s of messages each) waiting for the writer; '
+                                               'more are dropped', 10, 1_000_000)),
             'writer_process': (True, ros.plain_param(
                 'Write in a process of its own; false: a thread of this one, which holds the GIL while it '
                 'writes (bench/recorder_blocking.py measures both)')),
@@ -109,6 +110,8 @@ class RecorderNode(ros.GuardedNode):
             stored = ros.RADIO_FRAME_TOPIC if topic == 'v2x/frames_heard' else name
             self.create_subscription(msg_type, topic, self._recorder(stored, type_name(msg_type)), qos, raw=True)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.batch: list[tuple] = []
+        self.create_timer(0.1, self.send, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0, self.on_diagnostics)
         self.writer.start()
         self.get_logger().info(f'recording to {self.dir}: segments of {self.config.segment_s:.0f} s, '
@@ -123,11 +126,7 @@ class RecorderNode(ros.GuardedNode):
             t_ns = self.now_ns()
             if topic == self.warning_topic:
                 self.watch(deserialize_message(raw, CollisionWarning), t_ns)
-            try:
-                self.queue.put_nowait(('msg', topic, t_ns, msgtype, bytes(raw)))
-                self.messages += 1
-            except queue.Full:
-                self.dropped += 1
+            self.batch.append(('msg', topic, t_ns, msgtype, bytes(raw)))
             self.costs_us.append((time.perf_counter() - start) * 1e6)
         return record
 
@@ -141,10 +140,19 @@ class RecorderNode(ros.GuardedNode):
         self.level, self.judging = w.level, w.judged
         if reason is not None:
             self.get_logger().warning(f'incident: {reason}: keeping +-{self.config.window_s:.0f} s')
-            try:
-                self.queue.put_nowait(('incident', t_ns, reason))
-            except queue.Full:
-                self.dropped += 1
+            self.batch.append(('incident', t_ns, reason))
+
+    def send(self) -> None:
+        """10 Hz: the messages since the last send go to the writer as one item (one pickle,
+        one pipe write: per message that would cost the executor's GIL time)."""
+        if not self.batch:
+            return
+        batch, self.batch = self.batch, []
+        try:
+            self.queue.put_nowait(('batch', batch))
+            self.messages += len(batch)
+        except queue.Full:
+            self.dropped += len(batch)
 
     def poll_status(self) -> None:
         """What the writer process did: segments written, incidents kept, errors."""
@@ -180,15 +188,13 @@ class RecorderNode(ros.GuardedNode):
         values = {'messages': self.messages, 'dropped (writer behind)': self.dropped,
                   'callback us p99': f'{p99:.0f}', 'callback us max': f'{costs[-1] if costs else 0.0:.0f}',
                   'segments': self.segments, 'incidents kept': len(self.kept), 'write errors': self.write_errors}
-        values.update(self.fault_values())
         text = ('the writer process has died: nothing is recorded' if not alive else
                 f'{len(self.kept)} incidents kept' + (f'; {self.dropped} messages dropped' if self.dropped else ''))
-        self.diag_pub.publish(ros.diagnostics(self.get_clock().now().to_msg(),
-                                              f'{self.get_fully_qualified_name()}: recorder',
-                                              self.get_namespace(), level, text, values))
+        self.publish_status(self.diag_pub, 'recorder', level, text, values)
 
     def close(self, timeout_s: float = 30.0) -> None:
         """Let the writer finish (the last segment, incidents with the data there is)."""
+        self.send()
         import signal
 
         if threading.current_thread() is threading.main_thread():
@@ -281,6 +287,10 @@ class SegmentWriter:
 
     def handle(self, item: tuple) -> None:
         kind = item[0]
+        if kind == 'batch':
+            for one in item[1]:
+                self.handle(one)
+            return
         if kind == 'msg':
             _, topic, t_ns, msgtype, raw = item
             self.current.append(BagMessage(topic, t_ns, msgtype, raw))

@@ -255,6 +255,11 @@ class GuardedNode(Node):
             return None
         return self._last_fault[1]
 
+    def publish_status(self, pub: Any, what: str, level: bytes | int, text: str, values: Mapping[str, Any]) -> None:
+        """One /diagnostics status of this node ('<node>: <what>'), with its callback faults."""
+        pub.publish(diagnostics(self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: {what}',
+                                self.get_namespace(), level, text, {**values, **self.fault_values()}))
+
     def fault_values(self) -> dict[str, int]:
         """Diagnostics values: exceptions caught per callback."""
         out = {f'callback exceptions: {k}': v for k, v in sorted(self.callback_errors.items())}

@@ -33,6 +33,7 @@ class LineReader:
     def __init__(self, port: str, baud: int, out: queue.Queue, reconnect_s: float, log) -> None:
         self.port, self.baud, self.out, self.reconnect_s, self.log = port, baud, out, reconnect_s, log
         self.stop = threading.Event()
+        self.open = threading.Event()          # the port is open (set again after each reconnect)
         self.errors = 0
         self.thread = threading.Thread(target=self.run, name='rcas-nmea', daemon=True)
 
@@ -57,6 +58,7 @@ class LineReader:
 
         url = 'socket://' + self.port[len('tcp://'):] if self.port.startswith('tcp://') else self.port
         with serial.serial_for_url(url, baudrate=self.baud, timeout=0.2) as port:
+            self.open.set()
             while not self.stop.is_set():
                 line = port.readline()
                 if line:
@@ -67,6 +69,7 @@ class LineReader:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind((host or '0.0.0.0', int(number)))
             s.settimeout(0.2)
+            self.open.set()
             while not self.stop.is_set():
                 try:
                     data = s.recv(4096)
@@ -166,10 +169,7 @@ class GnssDriverNode(ros.GuardedNode):
         values = {'sentences': a.sentences, 'fixes': self.fixes, 'port errors': self.reader.errors,
                   'clock offset ms (bound)': f'{self.clock.offset_s * 1e3:.0f}'}
         values.update({f'rejected: {k}': v for k, v in sorted(a.rejected.items())})
-        values.update(self.fault_values())
-        self.diag_pub.publish(ros.diagnostics(self.get_clock().now().to_msg(),
-                                              f'{self.get_fully_qualified_name()}: receiver',
-                                              self.get_namespace(), level, text, values))
+        self.publish_status(self.diag_pub, 'receiver', level, text, values)
 
     def destroy_node(self) -> None:
         self.reader.close()

@@ -95,10 +95,7 @@ class TachoDriverNode(ros.GuardedNode):
             level, text = DiagnosticStatus.OK, f'{self.last_speed_mps * 3.6:.1f} km/h'
         values = {'frames': d.frames, 'readings': self.readings}
         values.update({f'rejected: {k}': v for k, v in sorted(d.rejected.items())})
-        values.update(self.fault_values())
-        self.diag_pub.publish(ros.diagnostics(self.get_clock().now().to_msg(),
-                                              f'{self.get_fully_qualified_name()}: tachograph',
-                                              self.get_namespace(), level, text, values))
+        self.publish_status(self.diag_pub, 'tachograph', level, text, values)
 
     def destroy_node(self) -> None:
         self.notifier.stop()

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
 import subprocess
-import time
 from pathlib import Path
 
 import can
@@ -59,6 +59,49 @@ def test_nmea_through_a_pseudo_terminal():
     assert fixes[0].header.stamp.sec == 1744413248 and fixes[-1].header.stamp.sec == 1744413248 + 11
     # the binary holds a newline (two lines: one without '$', one whose '$' starts garbage)
     assert rejected == {'not an NMEA sentence': 1, 'malformed': 1, 'checksum missing': 1}
+
+
+@pytest.mark.parametrize('transport', ['tcp', 'udp'])
+def test_nmea_over_tcp_and_udp(transport):
+    lines = [line for line in (DATA / 'gpsd-ublox-neo-m9n-nmea.nmea').read_text().splitlines()
+             if line.startswith('$')][:24]
+    port = 20300 + os.getpid() % 300 + (0 if transport == 'tcp' else 1)
+    server = None
+    if transport == 'tcp':                    # the receiver (or a caster) is the server
+        server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        server.bind(('127.0.0.1', port))
+        server.listen(1)
+    with ros_context() as ctx:
+        node = GnssDriverNode(context=ctx, namespace='/t_net', parameter_overrides=[
+            Parameter('port', value=f'{transport}://127.0.0.1:{port}')])
+        probe = Node('probe', context=ctx)
+        fixes: list[NavSatFix] = []
+        probe.create_subscription(NavSatFix, '/t_net/gnss/fix', fixes.append, ros.SENSOR_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        if server is not None:
+            server.settimeout(5.0)
+            conn, _ = server.accept()
+            for k in range(0, len(lines), 4):
+                conn.sendall(''.join(line + '\r\n' for line in lines[k:k + 4]).encode())
+                spin_until(ex, lambda: False, timeout_s=0.05)
+        else:
+            assert node.reader.open.wait(5.0)                       # its socket bound
+            out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            for k in range(0, len(lines), 4):                       # one datagram per epoch, as they come
+                out.sendto(''.join(line + '\r\n' for line in lines[k:k + 4]).encode(), ('127.0.0.1', port))
+                spin_until(ex, lambda: False, timeout_s=0.05)
+            out.close()
+        epochs = len({line.split(',')[1] for line in lines if 'GGA' in line})
+        assert spin_until(ex, lambda: len(fixes) == epochs, timeout_s=5.0), (len(fixes), epochs)
+        node.destroy_node()
+        probe.destroy_node()
+    if server is not None:
+        conn.close()
+        server.close()
+    assert {f.status.status for f in fixes} == {NavSatStatus.STATUS_SBAS_FIX}
 
 
 def _tacho(ctx, channel: str, interface: str = 'virtual') -> TachoDriverNode:
