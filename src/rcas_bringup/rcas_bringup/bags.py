@@ -52,8 +52,9 @@ def message_class(msgtype: str) -> type:
 
 
 def type_name(msg: Any) -> str:
-    module = type(msg).__module__.split('.')[0]
-    return f'{module}/msg/{type(msg).__name__}'
+    """'pkg/msg/Name' of a message or a message class."""
+    cls = msg if isinstance(msg, type) else type(msg)
+    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
 
 
 @dataclass(frozen=True)

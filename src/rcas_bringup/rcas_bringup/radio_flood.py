@@ -22,13 +22,13 @@ Used by ``test/test_radio_flood.py`` and ``bench/radio_flood.py``.
 from __future__ import annotations
 
 import math
-from collections import Counter
 import os
 import subprocess
 import sys
 import textwrap
 import threading
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticArray

@@ -32,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, NavSatFix
 
-from rcas_bringup.bags import BagMessage, read_bag, write_bag
+from rcas_bringup.bags import BagMessage, read_bag, type_name, write_bag
 from rcas_bringup.incidents import Incident, Retention, RetentionConfig, Segment
 from rcas_common import ros
 from rcas_msgs.msg import (
@@ -62,11 +62,6 @@ TOPICS = (
     ('v2x/frames_heard', RadioFrame, ros.RADIO_QOS),
     (ros.RADIO_FRAME_TOPIC, RadioFrame, ros.RADIO_QOS),
 )
-
-
-def type_name(msg_type: Any) -> str:
-    module = msg_type.__module__.split('.')[0]
-    return f'{module}/msg/{msg_type.__name__}'
 
 
 class RecorderNode(ros.GuardedNode):
@@ -104,11 +99,12 @@ class RecorderNode(ros.GuardedNode):
         self.writer = (spawn.Process(target=writer_main, args=args, name='rcas-recorder-writer', daemon=True)
                        if p['writer_process'] else
                        threading.Thread(target=writer_main, args=args, name='rcas-recorder-writer', daemon=True))
-        self.warning_topic = self.resolve_topic_name('collision/warning')
         for topic, msg_type, qos in TOPICS:
             name = self.resolve_topic_name(topic)
             stored = ros.RADIO_FRAME_TOPIC if topic == 'v2x/frames_heard' else name
-            self.create_subscription(msg_type, topic, self._recorder(stored, type_name(msg_type)), qos, raw=True)
+            self.create_subscription(msg_type, topic, self._recorder(stored, type_name(msg_type),
+                                                                     watch=topic == 'collision/warning'),
+                                     qos, raw=True)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.batch: list[tuple] = []
         self.create_timer(0.1, self.send, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -120,11 +116,11 @@ class RecorderNode(ros.GuardedNode):
     def now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _recorder(self, topic: str, msgtype: str):
+    def _recorder(self, topic: str, msgtype: str, watch: bool = False):
         def record(raw: bytes) -> None:
             start = time.perf_counter()
             t_ns = self.now_ns()
-            if topic == self.warning_topic:
+            if watch:
                 self.watch(deserialize_message(raw, CollisionWarning), t_ns)
             self.batch.append(('msg', topic, t_ns, msgtype, bytes(raw)))
             self.costs_us.append((time.perf_counter() - start) * 1e6)

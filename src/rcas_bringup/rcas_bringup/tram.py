@@ -200,7 +200,9 @@ class SupervisorDiagnostics:
 
     def publish(self, supervision: Any, children: Mapping[str, subprocess.Popen],
                 pending: Mapping[str, float], now: float) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+        from rcas_common import ros
 
         msg = DiagnosticArray()
         msg.header.stamp = self.node.get_clock().now().to_msg()
@@ -216,10 +218,8 @@ class SupervisorDiagnostics:
             values = {'restarts': rec.restarts, 'crashes in window': len(rec.crashes),
                       'last exit': '' if rec.last_exit is None else describe_exit(rec.last_exit),
                       'up for s': f'{now - rec.started_s:.1f}' if running else '0'}
-            msg.status.append(DiagnosticStatus(
-                level=level, name=f'{self.node.get_namespace().rstrip("/")}/supervisor: {name}',
-                message=text, hardware_id=self.node.get_namespace(),
-                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()]))
+            msg.status.append(ros.status(f'{self.node.get_namespace().rstrip("/")}/supervisor: {name}',
+                                         self.node.get_namespace(), level, text, values))
         self.pub.publish(msg)
 
     def close(self) -> None:
@@ -252,14 +252,11 @@ def file_parameter(params_file: Path, overrides: Mapping[str, Sequence[str]], no
 
 def driver_alert_down(alerts_dir: Path, reason: str) -> None:
     """The driver alert itself is down: the supervisor tells the driver in its place."""
-    from rcas_collision.alert import DEGRADED_TONE, write_wav
-    from rcas_collision.alert_node import has_audio_output
+    from rcas_collision.alert import DEGRADED_TONE, has_audio_output, sound
 
     print(f'rcas_tram: SYSTEM FAULT: {reason}: no collision warnings can be given until it is back',
           file=sys.stderr, flush=True)
-    path = write_wav(DEGRADED_TONE, alerts_dir / f'fault_driver_alert_{time.time():.3f}.wav')
-    if has_audio_output():
-        subprocess.Popen(['aplay', '-q', str(path)])
+    sound(DEGRADED_TONE, alerts_dir / f'fault_driver_alert_{time.time():.3f}.wav', has_audio_output())
 
 
 def run_processes(namespace: str, params_file: Path, use_sim_time: bool,

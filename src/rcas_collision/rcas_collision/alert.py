@@ -1,8 +1,11 @@
-"""The driver alert: a high-pitch tone, as in the paper's field tests (pure: samples and WAV)."""
+"""The driver alert: a high-pitch tone, as in the paper's field tests (samples, WAV, playing)."""
 
 from __future__ import annotations
 
+import glob
 import math
+import shutil
+import subprocess
 import wave
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +56,18 @@ def write_wav(tone: Tone, path: str | Path) -> Path:
         w.setsampwidth(2)
         w.setframerate(tone.sample_rate_hz)
         w.writeframes(samples(tone).tobytes())
+    return path
+
+
+def has_audio_output() -> bool:
+    return shutil.which('aplay') is not None and bool(glob.glob('/dev/snd/pcmC*D*p'))
+
+
+def sound(tone: Tone, path: str | Path, audio: bool) -> Path:
+    """Write the tone as a WAV file and, with a sound card, play it (without waiting)."""
+    path = write_wav(tone, path)
+    if audio:
+        subprocess.Popen(['aplay', '-q', str(path)])
     return path
 
 

@@ -11,22 +11,15 @@ it as a WAV file into `output_dir` and names the file in its log.
 
 from __future__ import annotations
 
-import glob
 import math
-import shutil
-import subprocess
 from pathlib import Path
-
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 
-from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, denm_text, write_wav
+from rcas_collision import alert
+from rcas_collision.alert import DEGRADED_TONE, WARNING_TONE, Tone, denm_text
 from rcas_common import ros
 from rcas_msgs.msg import CollisionWarning, Denm
-
-
-def has_audio_output() -> bool:
-    return shutil.which('aplay') is not None and bool(glob.glob('/dev/snd/pcmC*D*p'))
 
 
 class DriverAlertNode(ros.GuardedNode):
@@ -49,7 +42,7 @@ class DriverAlertNode(ros.GuardedNode):
         self.started_t: float | None = None
         self.silent = False         # the decisions stopped: the driver has been told
         self.output_dir = Path(p['output_dir'])
-        self.audio = bool(p['play']) and has_audio_output()
+        self.audio = bool(p['play']) and alert.has_audio_output()
         self.level = CollisionWarning.LEVEL_NONE
         self.degraded = False
         self.alerts: list[Path] = []
@@ -134,11 +127,9 @@ class DriverAlertNode(ros.GuardedNode):
         self.get_logger().warning(line)
 
     def sound(self, tone: Tone, name: str) -> None:
-        path = write_wav(tone, self.output_dir / name)
+        path = alert.sound(tone, self.output_dir / name, self.audio)
         self.alerts.append(path)
-        if self.audio:
-            subprocess.Popen(['aplay', '-q', str(path)])
-        else:
+        if not self.audio:
             self.get_logger().info(f'alert tone written to {path}')
 
 

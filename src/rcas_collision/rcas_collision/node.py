@@ -127,7 +127,7 @@ class CollisionNode(ros.GuardedNode):
         self.last: Decision | None = None
         self.warning_active = False
         # Its liveliness tells the driver alert at once when this node dies or hangs.
-        self.pub = ros.live_publisher(self, CollisionWarning, 'collision/warning', ros.WARNING_QOS)
+        self.pub = self.create_publisher(CollisionWarning, 'collision/warning', ros.WARNING_QOS)
         self.denm_pub = self.create_publisher(DenmRequest, 'denm/request', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Live, a dead or hung V2X bridge is noticed by the liveliness lease of its 1 Hz health
@@ -136,11 +136,8 @@ class CollisionNode(ros.GuardedNode):
         # radio flood (rclpy event handlers): measured, not worth 0.1 s. Replays (sim time) run
         # every node in one process and judge silence on the recording's clock alone, so that
         # a replay stays deterministic.
-        self.sim_time = self.get_parameter('use_sim_time').value
-
-        def watch(node: str):
-            return None if self.sim_time else SubscriptionEventCallbacks(
-                liveliness=lambda info: self.on_liveliness(node, info.alive_count > 0))
+        bridge_events = None if self.get_parameter('use_sim_time').value else SubscriptionEventCallbacks(
+            liveliness=lambda info: self.on_liveliness('V2X bridge', info.alive_count > 0))
         self.create_subscription(TramState, 'state', self.on_state, ros.STATE_QOS)
         self.create_subscription(BrakingPrediction, 'braking/prediction', self.on_prediction, ros.STATE_QOS)
         self.create_subscription(Cam, 'v2x/cam_received', self.on_cam, ros.CAM_QOS)
@@ -148,7 +145,7 @@ class CollisionNode(ros.GuardedNode):
         self.braking_until: dict[int, float] = {}
         self.create_subscription(Denm, 'v2x/denm_received', self.on_denm, ros.STATE_QOS)
         self.create_subscription(BridgeHealth, 'v2x/health', self.on_health, ros.HEALTH_QOS,
-                                 event_callbacks=watch('V2X bridge'))
+                                 event_callbacks=bridge_events)
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(check_period_s, self.on_watchdog)
 
@@ -313,12 +310,14 @@ class CollisionNode(ros.GuardedNode):
         this timer also keeps the warnings' liveliness: alive even between decisions."""
         self.pub.assert_liveliness()
         now = self.now_s()
-        problem = self.liveness.problem(now)
-        if problem is None or now - self.last_published_t < 0.1 - 1e-6:
+        if now - self.last_published_t < 0.1 - 1e-6:
             return
-        self.counts['input timeouts' if problem.startswith('system fault: no estimate')
-                    or problem.startswith('system fault: no braking') else 'radio fault'] += 1
-        self.publish_degraded(now, problem)
+        for kind, problem in (('input timeouts', self.liveness.inputs_problem(now)),
+                              ('radio fault', self.liveness.radio_problem(now))):
+            if problem is not None:
+                self.counts[kind] += 1
+                self.publish_degraded(now, problem)
+                return
 
     def on_diagnostics(self) -> None:
         d = self.last

@@ -50,7 +50,6 @@ RADIO_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # timer of the node's executor too, and DDS tells the subscribers when it lapses: the node
 # died or hung (0.3-0.45 s after a kill -9 or SIGSTOP), without waiting for a late message.
 LIVELINESS_LEASE_S = 0.4
-LIVELINESS_ASSERT_S = 0.1
 
 
 def with_liveliness(qos: QoSProfile) -> QoSProfile:
@@ -65,18 +64,6 @@ HEALTH_QOS = with_liveliness(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1
                                         reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.VOLATILE))
 WARNING_QOS = with_liveliness(STATE_QOS)
-
-
-def live_publisher(node: Any, msg_type: Any, topic: str, qos: QoSProfile, assert_s: float | None = None) -> Any:
-    """A publisher with a liveliness lease. Each message asserts it; a topic that may go
-    quieter than the lease (the bridge's 1 Hz health) is also asserted every ``assert_s`` of
-    wall time from a timer of the node's executor, so a hung executor lapses too."""
-    from rclpy.clock import Clock, ClockType
-
-    pub = node.create_publisher(msg_type, topic, qos)
-    if assert_s is not None:
-        node.create_timer(assert_s, pub.assert_liveliness, clock=Clock(clock_type=ClockType.STEADY_TIME))
-    return pub
 
 
 # The shared (absolute) topic of the DDS radio medium (replays, several trams in
@@ -121,13 +108,18 @@ def plain_param(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=description)
 
 
-def diagnostics(stamp: Time, name: str, hardware_id: str, level: bytes | int, message: str,
-                values: Mapping[str, Any]) -> DiagnosticArray:
-    """A DiagnosticArray with one status; level is DiagnosticStatus.OK/WARN/ERROR."""
-    status = DiagnosticStatus(
+def status(name: str, hardware_id: str, level: bytes | int, message: str,
+           values: Mapping[str, Any]) -> DiagnosticStatus:
+    """One DiagnosticStatus; level is DiagnosticStatus.OK/WARN/ERROR, values become strings."""
+    return DiagnosticStatus(
         level=level if isinstance(level, bytes) else bytes([level]), name=name, message=message, hardware_id=hardware_id,
         values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
-    return DiagnosticArray(header=Header(stamp=stamp), status=[status])
+
+
+def diagnostics(stamp: Time, name: str, hardware_id: str, level: bytes | int, message: str,
+                values: Mapping[str, Any]) -> DiagnosticArray:
+    """A DiagnosticArray with one status."""
+    return DiagnosticArray(header=Header(stamp=stamp), status=[status(name, hardware_id, level, message, values)])
 
 
 # The tram-wide ``/**`` section of a parameter file reaches every node; these keys are

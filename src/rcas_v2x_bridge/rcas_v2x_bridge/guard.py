@@ -417,7 +417,6 @@ class FairInbox:
     dropped: int = 0
     rate_dropped: int = 0
     superseded: int = 0
-    received: int = 0
     size: int = 0
     own_position: tuple[float, float] | None = None    # set by the bridge from its estimate
     age_priority_m_per_s: float = 50.0
@@ -431,7 +430,6 @@ class FairInbox:
         # CAMs (single-hop) and DENMs (geo-broadcast) queue apart: a CAM never supersedes a DENM
         key = source + bytes((seen.header_type & 0xFF,))
         with self.lock:
-            self.received += 1
             tokens, last = self.buckets.get(source, (self.burst, wall_s))
             tokens = min(self.burst, tokens + (wall_s - last) * self.rate_hz)
             if tokens < 1.0:

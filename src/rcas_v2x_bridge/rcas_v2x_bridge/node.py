@@ -153,7 +153,7 @@ class V2xBridgeNode(ros.GuardedNode):
         self.denm_in = self.create_publisher(Denm, 'v2x/denm_received', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # its liveliness is asserted by the 10 Hz CAM check (on_cam_check): this executor runs
-        self.health_pub = ros.live_publisher(self, BridgeHealth, 'v2x/health', ros.HEALTH_QOS)
+        self.health_pub = self.create_publisher(BridgeHealth, 'v2x/health', ros.HEALTH_QOS)
         # every frame taken off a live medium (after flood control), for the incident recorder
         self.heard_pub = self.create_publisher(RadioFrame, 'v2x/frames_heard', ros.RADIO_QOS)
         self.dds_frames_received = 0
@@ -298,14 +298,17 @@ class V2xBridgeNode(ros.GuardedNode):
     def drain_inbox(self) -> None:
         """Take queued packets in turn, for at most the receive budget of wall time."""
         start = time.perf_counter()
+        # frames for the recorder only when one listens (a full channel is 3 000 a second)
+        tell = self.heard_pub.get_subscription_count() > 0
         while time.perf_counter() - start < self.budget_s:
             item = self.inbox.take(time.time())
             if item is None:
                 return
-            heard = RadioFrame()
-            heard.header.stamp = ros.to_stamp(self.now_s())
-            heard.data = item[1]
-            self.heard_pub.publish(heard)
+            if tell:
+                heard = RadioFrame()
+                heard.header.stamp = ros.to_stamp(self.now_s())
+                heard.data = item[1]
+                self.heard_pub.publish(heard)
             self.on_packet(item[1], item[0])
 
     def log_rejection(self, r: Rejection) -> None:
@@ -426,7 +429,7 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_diagnostics(self) -> None:
         counts = self.counts
-        rejected = sum(v for k, v in counts.items() if 'rejected' in k)
+        rejected = self.rejected()
         misbehaviour = sum(v for k, v in counts.items() if 'misbehaviour' in k)
         failed = counts['send failed']
         fault = self.fault(self.get_clock().now().nanoseconds * 1e-9)
@@ -462,6 +465,10 @@ class V2xBridgeNode(ros.GuardedNode):
             self.get_clock().now().to_msg(), f'{self.get_fully_qualified_name()}: radio',
             self.get_namespace(), level, message, values))
 
+    def rejected(self) -> int:
+        """Packets refused so far, over every reason counted."""
+        return sum(v for k, v in self.counts.items() if 'rejected' in k)
+
     def on_health(self) -> None:
         """1 Hz health for the collision node: counts, and whether the radio works."""
         counts = self.counts
@@ -479,11 +486,11 @@ class V2xBridgeNode(ros.GuardedNode):
         msg.status = '; '.join(problems)
         msg.frames_sent = counts['frames sent']
         if self.medium is not None:
-            msg.frames_received = self.inbox.received
+            msg.frames_received = self.medium.received
             msg.frames_dropped = self.inbox.rate_dropped + self.inbox.dropped + self.inbox.superseded
         else:
             msg.frames_received = self.dds_frames_received
-        msg.frames_rejected = sum(v for k, v in counts.items() if 'rejected' in k)
+        msg.frames_rejected = self.rejected()
         msg.send_errors = counts['send failed']
         msg.callback_errors = sum(self.callback_errors.values())
         msg.stations_heard = len(self.last_cam_t)
