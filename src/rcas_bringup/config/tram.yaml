@@ -21,6 +21,7 @@
     antenna_offset_m: 2.0       # OBU antenna on the roof above the cab
     max_offtrack_m: 25.0
     max_position_std_m: 10.0
+    max_speed_std_mps: 3.0
     gnss_timeout_s: 2.0
 
 /**/braking:

@@ -89,6 +89,11 @@ class EstimatorConfig:
         max_offtrack_m: A fix farther than this from the track is rejected.
         max_position_std_m: The estimate is not valid when the standard
             deviation of s exceeds this.
+        max_speed_std_mps: Nor when that of v exceeds this: a fresh start without
+            a tachograph knows its place before its speed, and a speed guessed
+            +-5 m/s widens every gap by tens of metres (a warning from garbage).
+            GNSS alone holds about 2.1 m/s (Table I's q); a start is below 3 m/s
+            after 1.4-1.8 s.
         gnss_timeout_s: Without a GNSS fix for longer, the status says so.
         max_speed_mps: Tachograph readings above this are out of range; the
             estimated speed is held within it (plus ``speed_margin_mps``).
@@ -112,6 +117,7 @@ class EstimatorConfig:
     antenna_offset_m: float = 0.0
     max_offtrack_m: float = 25.0
     max_position_std_m: float = 10.0
+    max_speed_std_mps: float = 3.0
     gnss_timeout_s: float = 2.0
     max_speed_mps: float = 30.0
     max_accel_mps2: float = 6.0
@@ -124,7 +130,7 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise EstimatorError(f'direction must be +1 or -1, got {self.direction}')
-        require(self, ('max_offtrack_m', 'max_position_std_m', 'gnss_timeout_s', 'max_speed_mps',
+        require(self, ('max_offtrack_m', 'max_position_std_m', 'max_speed_std_mps', 'gnss_timeout_s', 'max_speed_mps',
                        'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
 
@@ -430,6 +436,10 @@ class TrackEstimator:
         problems = list(problems)
         if std > self.config.max_position_std_m:
             problems.insert(0, f'position uncertainty {std:.1f} m > {self.config.max_position_std_m:.1f} m')
+        std_v = math.sqrt(max(st.P[1, 1], 0.0))
+        if std_v > self.config.max_speed_std_mps:
+            problems.append(f'speed not yet known: uncertainty {std_v:.1f} m/s > '
+                            f'{self.config.max_speed_std_mps:.1f} m/s')
         notes = list(notes)
         if not problems and st.t - self._last_gnss_t > self.config.gnss_timeout_s:
             notes.append(f'dead reckoning: no GNSS fix for {st.t - self._last_gnss_t:.1f} s')

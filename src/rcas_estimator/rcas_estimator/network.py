@@ -113,7 +113,8 @@ class NetworkConfig:
     paper_reset_fixes: int = 5       # paper rule: fixes closer to another branch before a reset
     relocalise_after: int = 5        # fixes that fit no hypothesis, in a row and consistent, ...
     relocalise_after_s: float = 2.0  # ... over this long, before starting again from GNSS
-    gnss_tau_s: float = 30.0         # correlation time of the GNSS error (cross- and along-track)
+    gnss_tau_s: float = 30.0         # correlation time of the GNSS error along the track (the filter's bias state)
+    cross_track_tau_s: float = 30.0  # ... and across it, for the branch evidence
     correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias ...
     learn_correlation: bool = True   # ... learned from the fixes' autocorrelation (False: the prior only)
     along_track_bias: bool = True    # the filter carries that slow error along the track as a state
@@ -467,7 +468,7 @@ class NetworkEstimator(TrackEstimator):
         if h.bias_var < 0.0:
             b, Pb = 0.0, corr
         else:
-            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.gnss_tau_s)
+            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.cross_track_tau_s)
             b, Pb = phi * h.bias, phi * phi * h.bias_var + (1.0 - phi * phi) * corr
             # held within what the bias model now allows: once the fixes have shown
             # themselves white, an offset absorbed at the start is no longer excused

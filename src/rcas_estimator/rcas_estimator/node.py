@@ -37,7 +37,8 @@ class EstimatorNode(ros.GuardedNode):
             filter=FilterConfig(q=p['q'], var_s=p['var_s'], var_v=p['var_v'], var_a=p['var_a']),
             track_id=p['track_id'], direction=p['driving_direction'],
             antenna_offset_m=p['antenna_offset_m'], max_offtrack_m=p['max_offtrack_m'],
-            max_position_std_m=p['max_position_std_m'], gnss_timeout_s=p['gnss_timeout_s'],
+            max_position_std_m=p['max_position_std_m'], max_speed_std_mps=p['max_speed_std_mps'],
+            gnss_timeout_s=p['gnss_timeout_s'],
             max_speed_mps=p['max_speed_mps'], max_tram_accel_mps2=p['max_tram_accel_mps2'],
             max_dead_reckoning_s=p['max_dead_reckoning_s'], min_fix_std_m=p['min_fix_std_m'],
             imu_gravity_compensated=p['imu_gravity_compensated'])
@@ -71,6 +72,7 @@ class EstimatorNode(ros.GuardedNode):
             'antenna_offset_m': (0.0, ros.float_param('GNSS antenna distance behind the front, m', 0.0, 60.0)),
             'max_offtrack_m': (25.0, ros.float_param('Reject fixes farther from the track, m', 1.0, 500.0)),
             'max_position_std_m': (10.0, ros.float_param('Estimate invalid above this s std, m', 0.1, 1000.0)),
+            'max_speed_std_mps': (3.0, ros.float_param('Estimate invalid above this v std, m/s', 0.1, 100.0)),
             'gnss_timeout_s': (2.0, ros.float_param('No-GNSS time before dead reckoning is reported', 0.1, 60.0)),
             'max_speed_mps': (30.0, ros.float_param(
                 'Tachograph readings above are out of range; the estimated speed is held below it + 2 m/s',

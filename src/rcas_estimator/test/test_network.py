@@ -120,6 +120,7 @@ def test_invalid_when_uncertain(net):
     est = NetworkEstimator(net, EstimatorConfig(max_position_std_m=6.0))
     x, y, _ = net.xy_at('approach', 100.0)
     est.add_gnss(0.0, *net.to_latlon(x, y))
+    est.add_speed(0.0, 0.0)   # the tachograph tells the speed the one fix cannot
     est.process(0.0)
     assert est.estimate(0.0).valid
     e = est.estimate(8.0)  # eight seconds with no measurement at all
@@ -208,6 +209,14 @@ def test_start_while_moving_without_tachograph(net):
     assert all(e.valid and e.direction == 1 for e in late)
     assert max(abs(e.speed_mps - 25.0) for e in late) < 1.5
     assert est.rejected['gnss: innovation beyond the chi-square gate'] <= 3
+    # the first fixes place the tram but do not yet tell its speed: no estimate
+    # guessed +-15 m/s is published as valid (a decision on it warns from garbage)
+    early = [e for t, e in out if e is not None and t < 0.5]
+    assert early and not any(e.valid for e in early)
+    assert all('speed not yet known' in e.status for e in early)
+    first_valid = next(t for t, e in out if e is not None and e.valid)
+    assert 0.5 <= first_valid < 3.0
+    assert all(math.sqrt(e.covariance[4]) <= 3.0 for t, e in out if e is not None and e.valid)
 
 
 def test_relocalisation_takes_its_direction_from_the_motion(net):

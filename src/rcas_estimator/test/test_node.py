@@ -58,6 +58,7 @@ def test_bad_input_counted_and_node_keeps_publishing():
         assert not states[-1].valid and states[-1].status == 'no GNSS fix yet'
         t0 = node.get_clock().now().nanoseconds * 1e-9
         gnss.publish(fix(t0, p.latitude_deg, p.longitude_deg))
+        tacho.publish(speed(t0, 0.0))   # one fix places the tram; the speed comes from the wheels
         assert spin_until(ex, lambda: states[-1].valid)
         assert states[-1].station_id == 7
         assert abs(states[-1].s_m - 200.0) < 1e-3
