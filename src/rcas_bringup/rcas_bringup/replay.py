@@ -5,10 +5,13 @@ SingleThreadedExecutor with use_sim_time. For every message in log-time order
 the replayer publishes /clock (when time advances), then the message's raw CDR,
 then runs callbacks until the graph is idle -- in one process Fast DDS delivers
 synchronously, so "idle" means every consequence of that message has been
-computed. As fast as the CPU allows, or paced at the recorded speed
-(``--rate 1``). Output topics are recorded into an output bag.
+computed. Between messages /clock also advances on a fixed grid (``--clock-hz``,
+40 Hz as ``ros2 bag play --clock``), so the graph's timers run on a recording
+whose sensors are sparse (1 Hz GNSS) just as they would live. As fast as the
+CPU allows, or paced at the recorded speed (``--rate 1``). Output topics are
+recorded into an output bag.
 
-    rcas_replay BAG [--out OUT_BAG] [--namespace /tram_1] [--rate R]
+    rcas_replay BAG [--out OUT_BAG] [--namespace /tram_1] [--rate R] [--clock-hz HZ]
     rcas_replay BAG --external --rate 1   # play only, into nodes running elsewhere
 """
 
@@ -52,6 +55,10 @@ DDS_RADIO = {'v2x_bridge': ['radio:=dds']}
 # Publishers offer reliable delivery so they match any subscriber's QoS.
 PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# /clock between messages, as ros2 bag play --clock: a grid of absolute sim time, so
+# the nodes' timers (10 and 20 Hz, phased on multiples of their period) fire on time.
+CLOCK_HZ = 40.0
+
 # The recorder subscribes best effort, which matches every publisher (in one
 # process delivery is synchronous, so nothing is lost).
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -70,6 +77,8 @@ class ReplayStats:
     wall_s: float = 0.0
     callbacks: int = 0
     max_lag_s: float = 0.0      # paced replay: furthest behind its wall-clock schedule
+    clock_ticks: int = 0        # /clock steps between messages (on the fixed-rate grid, where a timer is due)
+    first_s: float = 0.0        # log time of the first message played
     undelivered: Counter[str] = field(default_factory=Counter)
 
     @property
@@ -153,7 +162,8 @@ class GraphReplay:
 
     def play(self, bag: str | Path, record: dict[str, str] | None = None, rate: float = 0.0,
              start_offset_s: float = 0.0, exclude: frozenset[str] = frozenset(),
-             start_at_wall_s: float | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+             start_at_wall_s: float | None = None, clock_hz: float = CLOCK_HZ
+             ) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
         """Play a bag; return statistics and the recorded output messages.
 
         Args:
@@ -165,6 +175,8 @@ class GraphReplay:
                 medium brings the other trams' packets instead).
             start_at_wall_s: With rate > 0, start playing at this wall-clock (Unix) time,
                 so that graphs in several processes replay in step.
+            clock_hz: Between messages /clock advances at this rate, on multiples of
+                its period (0: only at message times).
         """
         # A bag recorded on a tram (the incident recorder) holds the graph's outputs too:
         # they are what the replay is compared with, never fed back into the graph.
@@ -176,7 +188,7 @@ class GraphReplay:
         player = Player(self.context, topics, record or {})
         self.executor.add_node(player)
         try:
-            return self._play(player, messages, rate, start_offset_s, start_at_wall_s)
+            return self._play(player, messages, rate, start_offset_s, start_at_wall_s, clock_hz)
         finally:
             self.executor.remove_node(player)
             player.destroy_node()
@@ -205,12 +217,37 @@ class GraphReplay:
         while (left := wall_deadline - time.monotonic()) > 0:
             self.executor.spin_once(timeout_sec=min(left, 0.005))
 
+    def _next_tick(self, now_ns: int, before_ns: int, hz: float) -> int | None:
+        """The next /clock step of the fixed-rate grid before the next message at which
+        something happens: the first grid time at or after a timer's due time. In one
+        process only timers see the clock move, so skipping the grid times at which no
+        timer is due gives the graph exactly what the full grid gives, for less work."""
+        grid = clock_grid(now_ns, before_ns, hz)
+        if not grid:
+            return None
+        waits = [w for n in self.executor.get_nodes() for tm in n.timers
+                 if not tm.is_canceled() and (w := tm.time_until_next_call()) is not None]
+        if not waits:
+            return None
+        due = now_ns + max(min(waits), 0)
+        if due <= grid.start:
+            return grid.start
+        tick = grid.start + -(-(due - grid.start) // grid.step) * grid.step
+        return tick if tick < before_ns else None
+
+    def _pace(self, rate: float, wall0: float, first_ns: int, t_ns: int, stats: ReplayStats) -> None:
+        if rate > 0.0:
+            due = wall0 + (t_ns - first_ns) * 1e-9 / rate
+            self._spin_until(due)
+            stats.max_lag_s = max(stats.max_lag_s, time.monotonic() - due)
+
     def _play(self, player: Player, messages: list[BagMessage], rate: float,
-              start_offset_s: float, start_at_wall_s: float | None = None
+              start_offset_s: float, start_at_wall_s: float | None = None, clock_hz: float = CLOCK_HZ
               ) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
         stats = ReplayStats()
         self.match(player)
         first_ns = messages[0].t_ns + int(start_offset_s * 1e9)
+        stats.first_s = first_ns * 1e-9
         wall0 = time.monotonic()
         if rate > 0.0 and start_at_wall_s is not None:
             # Anchored to the agreed wall time even when this process got here late: the
@@ -224,6 +261,7 @@ class GraphReplay:
                     f'replay started {late_s:.2f} s after --start-at; catching up '
                     f'{late_s * rate:.1f} s of the bag')
         batch: list[BagMessage] = []
+        now_ns: int | None = None
         # Messages sharing a log time go out as one batch together with the clock
         # advancing to that time, then the graph settles once. The executor runs the
         # /clock and message callbacks of that first wait before any timer can see
@@ -235,16 +273,27 @@ class GraphReplay:
             batch.append(m)
             if i + 1 < len(messages) and messages[i + 1].t_ns == m.t_ns:
                 continue
-            if rate > 0.0:
-                due = wall0 + (m.t_ns - first_ns) * 1e-9 / rate
-                self._spin_until(due)
-                stats.max_lag_s = max(stats.max_lag_s, time.monotonic() - due)
+            while now_ns is not None and (tick := self._next_tick(now_ns, m.t_ns, clock_hz)) is not None:
+                self._pace(rate, wall0, first_ns, tick, stats)
+                self.deliver(player, tick, [], stats)
+                stats.clock_ticks += 1
+                now_ns = tick
+            self._pace(rate, wall0, first_ns, m.t_ns, stats)
             self.deliver(player, m.t_ns, [(b.topic, b.raw) for b in batch], stats)
+            now_ns = m.t_ns
             batch = []
         stats.wall_s = time.monotonic() - wall0
         stats.bag_duration_s = (messages[-1].t_ns - first_ns) * 1e-9
         stats.messages_out = len(player.recorded)
         return stats, list(player.recorded)
+
+
+def clock_grid(after_ns: int, before_ns: int, hz: float) -> range:
+    """The /clock steps strictly between two message times: multiples of 1/hz."""
+    if hz <= 0.0:
+        return range(0)
+    period = max(int(round(1e9 / hz)), 1)
+    return range((after_ns // period + 1) * period, before_ns, period)
 
 
 def output_topics(namespace: str) -> dict[str, str]:
@@ -254,7 +303,8 @@ def output_topics(namespace: str) -> dict[str, str]:
 def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: str = '/tram_1',
                params_file: Path | None = None, overrides: dict[str, list[str]] | None = None,
                rate: float = 0.0, domain_id: int | None = None, exclude: frozenset[str] = frozenset(),
-               start_at_wall_s: float | None = None) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
+               start_at_wall_s: float | None = None, clock_hz: float = CLOCK_HZ
+               ) -> tuple[ReplayStats, list[tuple[str, int, BagMessage]]]:
     """Run one tram's graph in-process on a bag; optionally write the outputs to a bag.
 
     The bridge's radio is the DDS medium (the bag's /its_g5/frames) unless an override
@@ -265,13 +315,14 @@ def replay_bag(bag: str | Path, out_bag: str | Path | None = None, namespace: st
     with graph_in_process(namespace, params_file, True, merge_overrides(DDS_RADIO, overrides),
                           ros.private_domain_id() if domain_id is None else domain_id) as (context, executor, nodes):
         stats, recorded = GraphReplay(context, executor, nodes).play(
-            bag, output_topics(namespace), rate=rate, exclude=exclude, start_at_wall_s=start_at_wall_s)
+            bag, output_topics(namespace), rate=rate, exclude=exclude, start_at_wall_s=start_at_wall_s,
+            clock_hz=clock_hz)
     if out_bag is not None:
         write_bag(out_bag, recorded)
     return stats, recorded
 
 
-def play_external(bag: str | Path, rate: float) -> ReplayStats:
+def play_external(bag: str | Path, rate: float, clock_hz: float = CLOCK_HZ) -> ReplayStats:
     """Publish a bag (and /clock) for nodes in other processes, at the given rate."""
     context = rclpy.Context()
     rclpy.init(args=[], context=context)
@@ -282,11 +333,19 @@ def play_external(bag: str | Path, rate: float) -> ReplayStats:
         stats = ReplayStats()
         wall0, first = time.monotonic(), messages[0].t_ns
         now_ns = -1
-        for m in messages:
-            delay = wall0 + (m.t_ns - first) * 1e-9 / rate - time.monotonic()
+
+        def wait(t_ns: int) -> None:
+            delay = wall0 + (t_ns - first) * 1e-9 / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+
+        for m in messages:
             if m.t_ns > now_ns:
+                for tick in clock_grid(now_ns, m.t_ns, clock_hz) if now_ns >= 0 else ():
+                    wait(tick)
+                    player.publish_clock(tick)
+                    stats.clock_ticks += 1
+                wait(m.t_ns)
                 now_ns = m.t_ns
                 player.publish_clock(now_ns)
             player.pubs[m.topic].publish(m.raw)
@@ -315,15 +374,18 @@ def main(args: list[str] | None = None) -> int:
                         help='a bag topic not to play (e.g. /its_g5/frames with a live radio)')
     parser.add_argument('--start-at', type=float, default=None, metavar='UNIX_TIME',
                         help='with --rate: start playing at this wall-clock time (graphs in step)')
+    parser.add_argument('--clock-hz', type=float, default=CLOCK_HZ, metavar='HZ',
+                        help=f'/clock rate between messages (default {CLOCK_HZ:g}; 0: only at message times)')
     ns = parser.parse_args(args)
     if ns.external:
-        stats = play_external(ns.bag, ns.rate or 1.0)
+        stats = play_external(ns.bag, ns.rate or 1.0, ns.clock_hz)
     else:
         stats, _ = replay_bag(ns.bag, ns.out, ns.namespace, ns.params, parse_overrides(ns.param),
-                              rate=ns.rate, exclude=frozenset(ns.exclude), start_at_wall_s=ns.start_at)
+                              rate=ns.rate, exclude=frozenset(ns.exclude), start_at_wall_s=ns.start_at,
+                              clock_hz=ns.clock_hz)
     print(f'{ns.bag}: {stats.messages_in} messages in, {stats.messages_out} out, '
           f'{stats.bag_duration_s:.1f} s recorded in {stats.wall_s:.2f} s '
-          f'({stats.speed_factor:.1f}x real time)'
+          f'({stats.speed_factor:.1f}x real time, {stats.clock_ticks} clock steps between messages)'
           + (f'; at most {stats.max_lag_s:.2f} s behind the pace' if ns.rate > 0 else '')
           + (f'; undelivered: {dict(stats.undelivered)}' if stats.undelivered else ''))
     return 0

@@ -15,6 +15,7 @@ from typing import Any
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -208,8 +209,19 @@ class GuardedNode(Node):
         self._last_fault: tuple[float, str] | None = None
         super().__init__(*args, **kwargs)
 
+    # rclpy gives every publisher and subscription two event handlers that only log an
+    # incompatible QoS or type. Each is a waitable that every executor wait walks: 74 in
+    # one tram's graph, a third of a replay's time (10.4 -> 6.7 s for the 60 s field run).
+    # Our topics' QoS come from this module on both ends, and a foreign peer (a driver, a
+    # tool) logs the mismatch with its own default handler, so ours are left out; a
+    # caller that asks for events (liveliness) still gets the defaults beside them.
+    def create_publisher(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
+
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any], *args: Any,
                             **kwargs: Any) -> Any:
+        kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
         return super().create_subscription(msg_type, topic, self._guarded(callback, f'{topic} callback'),
                                            *args, **kwargs)
 
