@@ -109,7 +109,7 @@ class RecorderNode(ros.GuardedNode):
         self.batch: list[tuple] = []
         self.create_timer(0.1, self.send, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0, self.on_diagnostics)
-        self.writer.start()
+        self._start_writer()
         self.get_logger().info(f'recording to {self.dir}: segments of {self.config.segment_s:.0f} s, '
                                f'incident windows of +-{self.config.window_s:.0f} s')
 
@@ -187,6 +187,22 @@ class RecorderNode(ros.GuardedNode):
         text = ('the writer process has died: nothing is recorded' if not alive else
                 f'{len(self.kept)} incidents kept' + (f'; {self.dropped} messages dropped' if self.dropped else ''))
         self.publish_status(self.diag_pub, 'recorder', level, text, values)
+
+    def _start_writer(self) -> None:
+        """Start the writer with Ctrl-C ignored from its first instruction: a spawned
+        Python inherits an ignored SIGINT (and then installs no handler of its own), so a
+        Ctrl-C to the process group while it still imports cannot kill it before its
+        writer_main ignores it too."""
+        import signal
+
+        if not isinstance(self.writer, threading.Thread) and threading.current_thread() is threading.main_thread():
+            before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                self.writer.start()
+            finally:
+                signal.signal(signal.SIGINT, before if before is not None else signal.SIG_DFL)
+        else:
+            self.writer.start()
 
     def close(self, timeout_s: float = 30.0) -> None:
         """Let the writer finish (the last segment, incidents with the data there is)."""
