@@ -13,6 +13,7 @@
     track_id: depot_1           # the field tests start on this track, facing +s
     branch_rule: multi_hypothesis   # or paper, or single_track (the paper's one-track filter)
     rate_hz: 10.0
+    publish_on_fix: true        # event-driven: a state per fix; false: at the 10 Hz timer only
     q: 1.0                      # Table I
     var_s: 25.0                 # sigma_1
     var_v: 0.25                 # sigma_2

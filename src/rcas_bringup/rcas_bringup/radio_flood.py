@@ -147,9 +147,25 @@ class FloodRun:
     cpu_share: float               # this process (the whole graph) over the window, 1.0 = one core
     first_warning: CollisionWarning | None = None   # the first WARNING about the real tram
     counts: dict = field(default_factory=dict)
+    fix_to_warning_s: list[float] = field(default_factory=list)   # per fix in the window (wall clock)
 
 
-def _fix(probe: Node, pub, lat: float, lon: float) -> None:
+def fix_to_warning(fix_stamps: list[float], warnings: list[tuple[float, CollisionWarning]],
+                   within_s: float = 0.5) -> list[float]:
+    """Per fix: from its stamp to the arrival of the first decision made on a state at
+    least that new (with publish_on_fix the state of that fix, else the next tick's)."""
+    out, k = [], 0
+    ws = sorted(((ros.to_sec(w.header.stamp), t) for t, w in warnings), key=lambda x: x[0])
+    for ts in sorted(fix_stamps):
+        while k < len(ws) and ws[k][0] < ts - 1e-6:
+            k += 1
+        later = [t for stamp, t in ws[k:k + 4] if stamp <= ts + within_s]
+        if later:
+            out.append(min(later) - ts)
+    return out
+
+
+def _fix(probe: Node, pub, lat: float, lon: float) -> float:
     m = NavSatFix()
     m.header.stamp = probe.get_clock().now().to_msg()
     m.header.frame_id = 'gnss'
@@ -157,11 +173,13 @@ def _fix(probe: Node, pub, lat: float, lon: float) -> None:
     m.latitude, m.longitude, m.altitude = lat, lon, 230.0
     m.position_covariance_type = NavSatFix.COVARIANCE_TYPE_UNKNOWN
     pub.publish(m)
+    return ros.to_sec(m.header.stamp)
 
 
 def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: int = 300,
-        port: int | None = None, approach_mps: float = 0.0) -> FloodRun:
-    """Flood one tram's live graph and measure it."""
+        port: int | None = None, approach_mps: float = 0.0,
+        estimator: tuple[str, ...] = ()) -> FloodRun:
+    """Flood one tram's live graph and measure it (``estimator``: its parameter overrides)."""
     if mode not in MODES:
         raise ValueError(f'mode {mode!r} is not one of {MODES}')
     port = port or 18947 + (os.getpid() % 500)
@@ -176,8 +194,9 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
             s_m = min(start_s + approach_mps * (time.time() - moving_from[0]), start_s + 400.0)
         p = track.point_at('depot_1', s_m)
         return p.latitude_deg, p.longitude_deg
-    overrides = {'v2x_bridge': ['radio:=udp', f'radio_port:={port}', 'security:=strict']}
-    got: dict[str, list] = {'state': [], 'warning': [], 'cam': [], 'diag': []}
+    overrides = {'v2x_bridge': ['radio:=udp', f'radio_port:={port}', 'security:=strict'],
+                 'estimator': list(estimator)}
+    got: dict[str, list] = {'state': [], 'warning': [], 'cam': [], 'diag': [], 'fix': []}
     with graph_in_process(NS, None, False, overrides, ros.private_domain_id()) as (context, executor, nodes):
         probe = Node('flood_probe', context=context)
         stamp = lambda key: lambda m: got[key].append((time.time(), m))  # noqa: E731
@@ -186,7 +205,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         probe.create_subscription(Cam, f'{NS}/v2x/cam_received', stamp('cam'), ros.CAM_QOS)
         probe.create_subscription(DiagnosticArray, '/diagnostics', stamp('diag'), 10)
         fixes = probe.create_publisher(NavSatFix, f'{NS}/gnss/fix', ros.SENSOR_QOS)
-        probe.create_timer(0.1, lambda: _fix(probe, fixes, *my_position()))
+        probe.create_timer(0.1, lambda: got['fix'].append(_fix(probe, fixes, *my_position())))
         executor.add_node(probe)
 
         def spin(duration: float) -> None:
@@ -243,4 +262,5 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         superseded=inbox.superseded,
         flood_reported=any('radio flood' in s.message for s in radio),
         diagnostic_level=max((s.level[0] if isinstance(s.level, bytes) else int(s.level) for s in radio), default=0),
-        cpu_share=(cpu1 - cpu0) / (t1 - t0), first_warning=warned[0] if warned else None, counts=counts)
+        cpu_share=(cpu1 - cpu0) / (t1 - t0), first_warning=warned[0] if warned else None, counts=counts,
+        fix_to_warning_s=fix_to_warning([t for t in got['fix'] if lo <= t < hi], got['warning']))

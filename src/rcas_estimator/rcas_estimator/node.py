@@ -49,10 +49,15 @@ class EstimatorNode(ros.GuardedNode):
         self.published = 0
         self.pub = self.create_publisher(TramState, 'state', ros.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(NavSatFix, 'gnss/fix', self.on_fix, ros.SENSOR_QOS)
-        self.create_subscription(TwistStamped, 'tacho/twist', self.on_speed, ros.SENSOR_QOS)
+        # The fix last: an executor takes ready subscriptions in this order, so a fix that
+        # publishes (publish_on_fix) sees the speed and acceleration of the same instant.
         self.create_subscription(Imu, 'imu/data', self.on_imu, ros.SENSOR_QOS)
-        self.create_timer(1.0 / p['rate_hz'], self.on_tick)
+        self.create_subscription(TwistStamped, 'tacho/twist', self.on_speed, ros.SENSOR_QOS)
+        self.create_subscription(NavSatFix, 'gnss/fix', self.on_fix, ros.SENSOR_QOS)
+        self.period_s = 1.0 / p['rate_hz']
+        self.publish_on_fix = p['publish_on_fix']
+        self.last_published_t = -math.inf
+        self.create_timer(self.period_s, self.on_tick)
         self.create_timer(1.0, self.on_diagnostics)
 
     def _declare(self) -> dict:
@@ -61,6 +66,9 @@ class EstimatorNode(ros.GuardedNode):
             'track_id': ('', ros.plain_param('Track to estimate on (empty: nearest to the first fix)')),
             'station_id': (1, ros.int_param('ETSI station id of this tram', 0, 4294967295)),
             'rate_hz': (10.0, ros.float_param('Estimate publication rate', 1.0, 100.0)),
+            'publish_on_fix': (True, ros.plain_param(
+                'Publish the estimate at each position fix (the timer then only when no fix has come '
+                'for a period: dead reckoning); false: at the timer only, as the paper')),
             'q': (1.0, ros.float_param('Model covariance q (Table I)', 1e-6, 1e3)),
             'var_s': (25.0, ros.float_param('sigma_1: GNSS track position variance, m^2', 1e-4, 1e4)),
             'var_v': (0.25, ros.float_param('sigma_2: tachograph speed variance, (m/s)^2', 1e-6, 1e2)),
@@ -105,8 +113,14 @@ class EstimatorNode(ros.GuardedNode):
         if msg.position_covariance_type != NavSatFix.COVARIANCE_TYPE_UNKNOWN:
             c = msg.position_covariance
             cov = (float(c[0]), float(c[1]), float(c[4]))
-        self._log(self.core.add_gnss(ros.to_sec(msg.header.stamp), msg.latitude, msg.longitude,
-                                     has_fix, cov), 'GNSS fix')
+        t = ros.to_sec(msg.header.stamp)
+        reason = self.core.add_gnss(t, msg.latitude, msg.longitude, has_fix, cov)
+        self._log(reason, 'GNSS fix')
+        if self.publish_on_fix and reason is None and has_fix and t > self.last_published_t:
+            # Event-driven: predict to the fix's stamp, update, publish now. Braking,
+            # decision and warning follow this fix at once instead of waiting for the
+            # next tick (up to a period: 1.4 m at 50 km/h).
+            self.publish(t)
 
     def on_speed(self, msg: TwistStamped) -> None:
         self._log(self.core.add_speed(ros.to_sec(msg.header.stamp), msg.twist.linear.x),
@@ -131,10 +145,14 @@ class EstimatorNode(ros.GuardedNode):
 
     def on_tick(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
-        self.core.process(now)
-        est = self.core.estimate(now)
-        msg = self.to_msg(est, now)
-        self.pub.publish(msg)
+        if self.publish_on_fix and now - self.last_published_t < self.period_s - 1e-6:
+            return   # a fix was published within the last period
+        self.publish(now)
+
+    def publish(self, t: float) -> None:
+        self.core.process(t)
+        self.pub.publish(self.to_msg(self.core.estimate(t), t))
+        self.last_published_t = t
         self.published += 1
 
     def on_fault(self, text: str) -> None:

@@ -135,3 +135,32 @@ def test_receiver_covariance_and_imu_orientation_reach_the_filter():
         assert node.core.gravity_from == 'IMU orientation'
         node.destroy_node()
         probe.destroy_node()
+
+
+def test_a_fix_is_published_at_once_not_at_the_next_tick():
+    # issue 15.1: with a 1 Hz timer a fix-driven state comes within milliseconds, stamped
+    # with the fix; with publish_on_fix false only the timer publishes (its own times)
+    import time
+
+    p = TrackMap.from_geojson_file(default_map_path()).point_at('depot_1', 200.0)
+    for on_fix in (True, False):
+        with ros_context() as ctx:
+            node, probe, states, _, ex = wired(ctx, '/t_evt', Parameter('rate_hz', value=1.0),
+                                               Parameter('publish_on_fix', value=on_fix))
+            gnss = probe.create_publisher(NavSatFix, '/t_evt/gnss/fix', 10)
+            tacho = probe.create_publisher(TwistStamped, '/t_evt/tacho/twist', 10)
+            assert spin_until(ex, lambda: gnss.get_subscription_count() > 0 and states)
+            n = len(states)
+            t0 = node.get_clock().now().nanoseconds * 1e-9
+            tacho.publish(speed(t0, 0.0))
+            sent = time.monotonic()
+            gnss.publish(fix(t0, p.latitude_deg, p.longitude_deg))
+            got = spin_until(ex, lambda: any(abs(ros.to_sec(s.header.stamp) - t0) < 1e-6 for s in states[n:]),
+                             timeout_s=0.4)
+            took = time.monotonic() - sent
+            if on_fix:
+                assert got and took < 0.2
+                first = next(s for s in states[n:] if abs(ros.to_sec(s.header.stamp) - t0) < 1e-6)
+                assert first.valid and abs(first.s_m - 200.0) < 1e-3
+            else:
+                assert not got
