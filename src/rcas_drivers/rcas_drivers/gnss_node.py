@@ -23,6 +23,7 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 from rcas_common import ros
 from rcas_drivers.nmea import ClockMonitor, EpochAssembler, GnssFix, UereTable, split_sentences
 
+MAX_LINE_BYTES = 4096     # NMEA sentences are at most 82 characters: longer is another protocol's bytes
 SERVICE = NavSatStatus.SERVICE_GPS | NavSatStatus.SERVICE_GLONASS | NavSatStatus.SERVICE_GALILEO \
     | NavSatStatus.SERVICE_COMPASS
 
@@ -59,10 +60,18 @@ class LineReader:
         url = 'socket://' + self.port[len('tcp://'):] if self.port.startswith('tcp://') else self.port
         with serial.serial_for_url(url, baudrate=self.baud, timeout=0.2) as port:
             self.open.set()
+            partial = b''
             while not self.stop.is_set():
                 line = port.readline()
-                if line:
-                    self.out.put((time.time(), line.decode('ascii', errors='replace')))
+                if not line:
+                    continue
+                if not line.endswith(b'\n') and len(partial) + len(line) < MAX_LINE_BYTES:
+                    # readline's timeout ran out mid-line (a busy machine, a slow link): keep
+                    # it for the rest, never hand on two halves that each look malformed
+                    partial += line
+                    continue
+                line, partial = partial + line, b''
+                self.out.put((time.time(), line.decode('ascii', errors='replace')))
 
     def read_udp(self) -> None:
         host, _, number = self.port[len('udp://'):].rpartition(':')

@@ -37,7 +37,8 @@ def test_nmea_through_a_pseudo_terminal():
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(probe)
-        spin_until(ex, lambda: False, timeout_s=0.5)               # the port opened, matched
+        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)   # matched
+        spin_until(ex, lambda: False, timeout_s=0.5)               # the port opened
         noise = [b'\xb5b\x01\x07\x5c\x00' + bytes(range(40)) + b'\r\n',          # UBX binary
                  lines[2][:25].encode() + b'\r\n']                  # a sentence cut short
         for k, line in enumerate(lines):
@@ -61,6 +62,41 @@ def test_nmea_through_a_pseudo_terminal():
     assert rejected == {'not an NMEA sentence': 1, 'malformed': 1, 'checksum missing': 1}
 
 
+def test_a_line_cut_by_a_pause_is_one_sentence():
+    # readline gives up after its timeout mid-line (a busy machine, a slow link): the two
+    # halves must be joined, not rejected as two malformed sentences
+    master, slave = os.openpty()
+    lines = [line for line in (DATA / 'gpsd-ublox-neo-m9n-nmea.nmea').read_text().splitlines()
+             if line.startswith('$')][:12]
+    with ros_context() as ctx:
+        node = GnssDriverNode(context=ctx, namespace='/t_cut', parameter_overrides=[
+            Parameter('port', value=os.ttyname(slave))])
+        probe = Node('probe', context=ctx)
+        fixes: list[NavSatFix] = []
+        probe.create_subscription(NavSatFix, '/t_cut/gnss/fix', fixes.append, ros.SENSOR_QOS)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(probe)
+        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)
+        spin_until(ex, lambda: False, timeout_s=0.5)               # the port opened
+        for k, line in enumerate(lines):
+            data = (line + '\r\n').encode()
+            if 'GGA' in line and k > 4:
+                os.write(master, data[:20])
+                spin_until(ex, lambda: False, timeout_s=0.35)       # longer than readline's 0.2 s
+                os.write(master, data[20:])
+            else:
+                os.write(master, data)
+            if k % 4 == 3:
+                spin_until(ex, lambda: False, timeout_s=0.05)
+        assert spin_until(ex, lambda: len(fixes) == 3, timeout_s=5.0), (len(fixes), node.assembler.rejected)
+        assert node.assembler.rejected == {}
+        node.destroy_node()
+        probe.destroy_node()
+    os.close(master)
+    os.close(slave)
+
+
 @pytest.mark.parametrize('transport', ['tcp', 'udp'])
 def test_nmea_over_tcp_and_udp(transport):
     lines = [line for line in (DATA / 'gpsd-ublox-neo-m9n-nmea.nmea').read_text().splitlines()
@@ -81,6 +117,8 @@ def test_nmea_over_tcp_and_udp(transport):
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(probe)
+        # the probe's best-effort subscription must have matched before the first epoch
+        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)
         if server is not None:
             server.settimeout(5.0)
             conn, _ = server.accept()
@@ -95,7 +133,7 @@ def test_nmea_over_tcp_and_udp(transport):
                 spin_until(ex, lambda: False, timeout_s=0.05)
             out.close()
         epochs = len({line.split(',')[1] for line in lines if 'GGA' in line})
-        assert spin_until(ex, lambda: len(fixes) == epochs, timeout_s=5.0), (len(fixes), epochs)
+        assert spin_until(ex, lambda: len(fixes) == epochs, timeout_s=5.0), (len(fixes), epochs, node.assembler.rejected, node.fixes)
         node.destroy_node()
         probe.destroy_node()
     if server is not None:
@@ -116,6 +154,7 @@ def _drive(ctx, node: TachoDriverNode, send) -> list[TwistStamped]:
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     ex.add_node(probe)
+    assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)   # matched
     spin_until(ex, lambda: False, timeout_s=0.3)
     for kmh in (0.0, 10.0, 20.5, 30.0):
         send(0x0CFE6CEE, bytes(6) + int(kmh * 256).to_bytes(2, 'little'))
