@@ -25,19 +25,26 @@ from rcas_drivers.tacho_node import TachoDriverNode
 DATA = Path(__file__).parent / 'data'
 
 
+def _gnss(ctx, ns: str, *params: Parameter):
+    """The GNSS driver in ns and a probe recording its fixes: (node, probe, fixes, executor),
+    once the probe's best-effort subscription has matched (an earlier fix would be lost)."""
+    node = GnssDriverNode(context=ctx, namespace=ns, parameter_overrides=list(params))
+    probe = Node('probe', context=ctx)
+    fixes: list[NavSatFix] = []
+    probe.create_subscription(NavSatFix, f'{ns}/gnss/fix', fixes.append, ros.SENSOR_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(probe)
+    assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)
+    return node, probe, fixes, ex
+
+
 def test_nmea_through_a_pseudo_terminal():
     master, slave = os.openpty()
     lines = [line for line in (DATA / 'gpsd-ublox-zed-f9r.nmea').read_text().splitlines() if line.startswith('$')]
     with ros_context() as ctx:
-        node = GnssDriverNode(context=ctx, namespace='/t_gnss', parameter_overrides=[
-            Parameter('port', value=os.ttyname(slave)), Parameter('stamp', value='gnss')])
-        probe = Node('probe', context=ctx)
-        fixes: list[NavSatFix] = []
-        probe.create_subscription(NavSatFix, '/t_gnss/gnss/fix', fixes.append, ros.SENSOR_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)   # matched
+        node, probe, fixes, ex = _gnss(ctx, '/t_gnss', Parameter('port', value=os.ttyname(slave)),
+                                       Parameter('stamp', value='gnss'))
         spin_until(ex, lambda: False, timeout_s=0.5)               # the port opened
         noise = [b'\xb5b\x01\x07\x5c\x00' + bytes(range(40)) + b'\r\n',          # UBX binary
                  lines[2][:25].encode() + b'\r\n']                  # a sentence cut short
@@ -69,15 +76,7 @@ def test_a_line_cut_by_a_pause_is_one_sentence():
     lines = [line for line in (DATA / 'gpsd-ublox-neo-m9n-nmea.nmea').read_text().splitlines()
              if line.startswith('$')][:12]
     with ros_context() as ctx:
-        node = GnssDriverNode(context=ctx, namespace='/t_cut', parameter_overrides=[
-            Parameter('port', value=os.ttyname(slave))])
-        probe = Node('probe', context=ctx)
-        fixes: list[NavSatFix] = []
-        probe.create_subscription(NavSatFix, '/t_cut/gnss/fix', fixes.append, ros.SENSOR_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)
+        node, probe, fixes, ex = _gnss(ctx, '/t_cut', Parameter('port', value=os.ttyname(slave)))
         spin_until(ex, lambda: False, timeout_s=0.5)               # the port opened
         for k, line in enumerate(lines):
             data = (line + '\r\n').encode()
@@ -109,16 +108,7 @@ def test_nmea_over_tcp_and_udp(transport):
         server.bind(('127.0.0.1', port))
         server.listen(1)
     with ros_context() as ctx:
-        node = GnssDriverNode(context=ctx, namespace='/t_net', parameter_overrides=[
-            Parameter('port', value=f'{transport}://127.0.0.1:{port}')])
-        probe = Node('probe', context=ctx)
-        fixes: list[NavSatFix] = []
-        probe.create_subscription(NavSatFix, '/t_net/gnss/fix', fixes.append, ros.SENSOR_QOS)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.add_node(probe)
-        # the probe's best-effort subscription must have matched before the first epoch
-        assert spin_until(ex, lambda: node.pub.get_subscription_count() > 0, timeout_s=5.0)
+        node, probe, fixes, ex = _gnss(ctx, '/t_net', Parameter('port', value=f'{transport}://127.0.0.1:{port}'))
         if server is not None:
             server.settimeout(5.0)
             conn, _ = server.accept()
