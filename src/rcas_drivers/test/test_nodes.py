@@ -112,6 +112,9 @@ def test_nmea_over_tcp_and_udp(transport):
         if server is not None:
             server.settimeout(5.0)
             conn, _ = server.accept()
+            # pyserial's socket:// open() empties the input after connecting: bytes sent
+            # before it returns are dropped (1 run in ~15 lost the first epoch so)
+            assert node.reader.open.wait(5.0)
             for k in range(0, len(lines), 4):
                 conn.sendall(''.join(line + '\r\n' for line in lines[k:k + 4]).encode())
                 spin_until(ex, lambda: False, timeout_s=0.05)
@@ -123,7 +126,8 @@ def test_nmea_over_tcp_and_udp(transport):
                 spin_until(ex, lambda: False, timeout_s=0.05)
             out.close()
         epochs = len({line.split(',')[1] for line in lines if 'GGA' in line})
-        assert spin_until(ex, lambda: len(fixes) == epochs, timeout_s=5.0), (len(fixes), epochs, node.assembler.rejected, node.fixes)
+        assert spin_until(ex, lambda: len(fixes) == epochs, timeout_s=5.0), (
+            len(fixes), epochs, node.assembler.rejected, node.fixes, node.assembler.sentences)
         node.destroy_node()
         probe.destroy_node()
     if server is not None:
