@@ -237,7 +237,7 @@ class GraphReplay:
 
     def _pace(self, rate: float, wall0: float, first_ns: int, t_ns: int, stats: ReplayStats) -> None:
         if rate > 0.0:
-            due = wall0 + (t_ns - first_ns) * 1e-9 / rate
+            due = due_wall(wall0, first_ns, t_ns, rate)
             self._spin_until(due)
             stats.max_lag_s = max(stats.max_lag_s, time.monotonic() - due)
 
@@ -288,6 +288,11 @@ class GraphReplay:
         return stats, list(player.recorded)
 
 
+def due_wall(wall0: float, first_ns: int, t_ns: int, rate: float) -> float:
+    """Paced replay: the monotonic wall time at which log time t_ns is due."""
+    return wall0 + (t_ns - first_ns) * 1e-9 / rate
+
+
 def clock_grid(after_ns: int, before_ns: int, hz: float) -> range:
     """The /clock steps strictly between two message times: multiples of 1/hz."""
     if hz <= 0.0:
@@ -335,7 +340,7 @@ def play_external(bag: str | Path, rate: float, clock_hz: float = CLOCK_HZ) -> R
         now_ns = -1
 
         def wait(t_ns: int) -> None:
-            delay = wall0 + (t_ns - first) * 1e-9 / rate - time.monotonic()
+            delay = due_wall(wall0, first, t_ns, rate) - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
 
