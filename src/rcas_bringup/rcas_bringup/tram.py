@@ -6,7 +6,8 @@
 The incident recorder (rcas_bringup.recorder) writes to ``recordings/`` (its
 ``output_dir``) and keeps +-60 s around every WARNING and fall into degraded.
 
-By default all nodes run in this process on one SingleThreadedExecutor.
+By default all nodes run in this process on one executor (rclpy's EventsExecutor;
+the SingleThreadedExecutor with ``--use-sim-time`` or ``RCAS_EXECUTOR=single``).
 With ``--processes`` each node runs in its own process, started from its
 installed executable (``install/<pkg>/lib/<pkg>/<exe>``, the ``ros2 run``
 layout) and supervised: a node that crashes is restarted (back-off from 0.2 s,
@@ -133,25 +134,30 @@ def graph_nodes(recorder: bool) -> tuple[tuple[str, str, str, str], ...]:
 def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None, use_sim_time: bool = False,
                      overrides: Mapping[str, Sequence[str]] | None = None,
                      domain_id: int | None = None, recorder: bool = False) -> Iterator[tuple[Any, Any, list[Any]]]:
-    """One tram's nodes in a context of their own on one SingleThreadedExecutor:
+    """One tram's nodes in a context of their own on one executor (the EventsExecutor on
+    the wall clock, the SingleThreadedExecutor with sim time: ``ros.make_executor``):
     (context, executor, nodes); destroyed and shut down on leaving.
 
     Args:
         domain_id: DDS domain (None: ROS_DOMAIN_ID, the live graph's).
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+
+    from rcas_common import ros
 
     context = rclpy.Context()
     rclpy.init(args=[], context=context, domain_id=domain_id)
     nodes: list[Any] = []
+    executor = None
     try:
         nodes = create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}), recorder)
-        executor = SingleThreadedExecutor(context=context)
+        executor = ros.make_executor(context, use_sim_time)
         for n in nodes:
             executor.add_node(n)
         yield context, executor, nodes
     finally:
+        if executor is not None:
+            executor.shutdown()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -343,8 +349,8 @@ def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
 
     try:
         with graph_in_process(namespace, params_file, use_sim_time, overrides,
-                              recorder=recorder) as (_, executor, _nodes):
-            executor.spin()
+                              recorder=recorder) as (context, executor, _nodes):
+            ros.spin(executor, context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ros.ConfigError, InvalidParameterValueException, TrackMapError) as exc:
@@ -354,7 +360,7 @@ def run_in_process(namespace: str, params_file: Path, use_sim_time: bool,
 
 
 # Nodes that read the track map: one map_file for all of them, never one per node.
-MAP_NODES = ('estimator', 'braking', 'collision')
+MAP_NODES = ('estimator', 'braking', 'collision', 'v2x_bridge')
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, list[str]]:
@@ -369,7 +375,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, list[str]]:
         node, _, rest = item.partition('.')
         if rest.startswith('map_file:='):
             raise SystemExit(f'bad override {item!r}: the track map is one parameter of the whole tram '
-                             f'(estimator, braking and collision must share it): give -p map_file:=FILE')
+                             f'(estimator, braking, collision and the bridge share it): give -p map_file:=FILE')
         if node not in names or ':=' not in rest:
             raise SystemExit(f'bad override {item!r}: expected node.param:=value with node in {sorted(names)}')
         out.setdefault(node, []).append(rest)

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import sys
+import time
 import traceback
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -16,6 +19,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.impl import rcutils_logger
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -77,8 +82,6 @@ def private_domain_id() -> int:
     """A DDS domain of this process alone (100..199), for graphs that run in one process
     (replays, closed loops, tests): a replay must never feed its recorded sensors into a
     live tram graph on the same machine, which runs in ROS_DOMAIN_ID (default 0)."""
-    import os
-
     return 100 + os.getpid() % 100
 
 
@@ -164,6 +167,48 @@ def refuse_unknown(node: Any) -> None:
             f'it knows: {", ".join(sorted(known))}')
 
 
+EXECUTORS = ('events', 'single')
+
+
+def make_executor(context: Any = None, use_sim_time: bool = False) -> Any:
+    """The executor of a graph on the wall clock: rclpy's EventsExecutor, else the
+    SingleThreadedExecutor.
+
+    The EventsExecutor (rclpy >= 7.1, ``rclpy.experimental``) keeps its ready queue and
+    timers in C++ and wakes once per event. The SingleThreadedExecutor rebuilds a wait set
+    of every entity at each wake-up: with one tram's 35 parameter services and its timers
+    that cost 41 % of a core for an idle graph (12 % with the EventsExecutor, measured by
+    ``bench/latency.py``). Its timers do not follow a simulated clock (a 10 Hz timer fired
+    irregularly, 1.7 times per simulated second, under a 20 Hz /clock), so sim-time graphs
+    (replays) keep the SingleThreadedExecutor. ``RCAS_EXECUTOR=single`` chooses it for
+    wall-clock graphs too (for comparison).
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    kind = os.environ.get('RCAS_EXECUTOR', 'events')
+    if kind not in EXECUTORS:
+        raise ConfigError(f'RCAS_EXECUTOR={kind!r}: expected one of {", ".join(EXECUTORS)}')
+    if use_sim_time or kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def spin(executor: Any, context: Any = None) -> None:
+    """``executor.spin()`` until the context shuts down, for both kinds of executor.
+
+    The EventsExecutor's own ``spin()`` (and ``spin_once()`` without a timeout) never
+    wakes in rclpy 7.1.5: no timer fired in 6 s, at 100 % CPU. Waits with a finite
+    timeout work, so this loops over them. Raises ExternalShutdownException (or returns)
+    when the context is shut down, as ``spin()`` does.
+    """
+    import rclpy
+
+    ctx = context if context is not None else rclpy.get_default_context()
+    while ctx.ok():
+        executor.spin_once(timeout_sec=1.0)
+
+
 def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
     """The `main()` of a node executable: init, spin, clean shutdown on Ctrl-C."""
     import sys
@@ -175,20 +220,85 @@ def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
     from rcas_common.track_map import TrackMapError
 
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         try:
             node = factory()
         except (ConfigError, InvalidParameterValueException, TrackMapError) as exc:
             print(f'configuration refused: {exc}', file=sys.stderr)
             raise SystemExit(CONFIG_EXIT) from None
-        rclpy.spin(node)
+        executor = make_executor(None, bool(node.get_parameter('use_sim_time').value))
+        executor.add_node(node)
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class QuickLogger:
+    """A node's logger whose throttle, once and skip_first filters cost a dictionary look-up.
+
+    rclpy's logger finds its caller with ``inspect.getframeinfo``, which reads the source
+    file: about 1.2 ms a call, paid before its own throttle drops the message (in a radio
+    flood 1 090 throttled calls took 1.3 s of 8). Here the filters run first, keyed by the
+    calling instruction as rclpy keys them, on the steady clock as rclpy's default; what
+    passes goes to the rclpy logger without them (so the log line is the same, and its
+    caller is the caller of this class: this file is one of rclpy's internal callers).
+    Anything else is the rclpy logger's.
+    """
+
+    def __init__(self, logger: Any) -> None:
+        self._logger = logger
+        self._last: dict[tuple[Any, int], float] = {}
+        self._calls: Counter[tuple[Any, int]] = Counter()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._logger, name)
+
+    def _log(self, severity: LoggingSeverity, message: str, throttle_duration_sec: float | None = None,
+             once: bool = False, skip_first: bool = False) -> bool:
+        if not self._logger.is_enabled_for(severity):
+            return False
+        if throttle_duration_sec is not None or once or skip_first:
+            caller = sys._getframe(2)
+            key = (caller.f_code, caller.f_lasti)
+            self._calls[key] += 1
+            if once and self._calls[key] > 1 or skip_first and self._calls[key] == 1:
+                return False
+            if throttle_duration_sec is not None:
+                now = time.monotonic()
+                last = self._last.get(key)
+                if last is not None and now - last < throttle_duration_sec:
+                    return False
+                self._last[key] = now
+        return self._logger.log(message, severity)
+
+    def debug(self, message: str, **kwargs: Any) -> bool:
+        return self._log(LoggingSeverity.DEBUG, message, **kwargs)
+
+    def info(self, message: str, **kwargs: Any) -> bool:
+        return self._log(LoggingSeverity.INFO, message, **kwargs)
+
+    def warning(self, message: str, **kwargs: Any) -> bool:
+        return self._log(LoggingSeverity.WARN, message, **kwargs)
+
+    warn = warning
+
+    def error(self, message: str, **kwargs: Any) -> bool:
+        return self._log(LoggingSeverity.ERROR, message, **kwargs)
+
+    def fatal(self, message: str, **kwargs: Any) -> bool:
+        return self._log(LoggingSeverity.FATAL, message, **kwargs)
+
+
+# rclpy attributes a log line to the first frame outside its internal callers (it extends
+# this list, keeping what others put there): the QuickLogger's callers, not QuickLogger.
+rcutils_logger._internal_callers.append(os.path.realpath(__file__))
 
 
 class GuardedNode(Node):
@@ -249,6 +359,13 @@ class GuardedNode(Node):
                                             throttle_duration_sec=1.0)
                 return None
         return guarded
+
+    def get_logger(self) -> Any:
+        """The node's logger, with cheap throttles (:class:`QuickLogger`)."""
+        quick = self.__dict__.get('_quick_logger')
+        if quick is None:
+            quick = self.__dict__['_quick_logger'] = QuickLogger(super().get_logger())
+        return quick
 
     def on_fault(self, text: str) -> None:
         """Called after a callback raised: publish the degraded output (default: nothing more)."""
