@@ -86,7 +86,7 @@ def test_faults_in_every_node_leave_the_graph_running_and_degraded(bags_dir, mon
 def test_one_map_for_the_whole_tram(tmp_path):
     # on the command line the map is one parameter; a node's own map_file is refused
     assert parse_overrides(['map_file:=/maps/x.geojson']) == {
-        n: ['map_file:=/maps/x.geojson'] for n in ('estimator', 'braking', 'collision')}
+        n: ['map_file:=/maps/x.geojson'] for n in ('estimator', 'braking', 'collision', 'v2x_bridge')}
     with pytest.raises(SystemExit, match='one parameter of the whole tram'):
         parse_overrides(['collision.map_file:=/maps/y.geojson'])
 

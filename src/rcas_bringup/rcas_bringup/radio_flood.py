@@ -148,6 +148,7 @@ class FloodRun:
     first_warning: CollisionWarning | None = None   # the first WARNING about the real tram
     counts: dict = field(default_factory=dict)
     fix_to_warning_s: list[float] = field(default_factory=list)   # per fix in the window (wall clock)
+    ignored: dict[str, int] = field(default_factory=dict)   # CAMs the bridge's screen set aside unread
 
 
 def fix_to_warning(fix_stamps: list[float], warnings: list[tuple[float, CollisionWarning]],
@@ -237,6 +238,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         bridge = next(n for n in nodes if n.get_name() == 'v2x_bridge')
         counts = dict(bridge.counts)
         inbox = bridge.inbox
+        ignored = dict(inbox.ignored)
         read = bridge.medium.received
         probe.destroy_node()
     sent, real_sent = map(int, lines[1].split())
@@ -259,7 +261,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         real_delay_p50_s=pick(0.5), real_delay_p99_s=pick(0.99),
         stations_published={c.station_id for c in inside('cam')},
         packets_read=read, rate_dropped=inbox.rate_dropped, queue_dropped=inbox.dropped,
-        superseded=inbox.superseded,
+        superseded=inbox.superseded, ignored=ignored,
         flood_reported=any('radio flood' in s.message for s in radio),
         diagnostic_level=max((s.level[0] if isinstance(s.level, bytes) else int(s.level) for s in radio), default=0),
         cpu_share=(cpu1 - cpu0) / (t1 - t0), first_warning=warned[0] if warned else None, counts=counts,

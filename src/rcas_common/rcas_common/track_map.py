@@ -176,6 +176,61 @@ def utm_crs_for(lon_deg: float, lat_deg: float) -> CRS:
     return CRS.from_epsg((32600 if lat_deg >= 0.0 else 32700) + zone)
 
 
+@dataclass(frozen=True)
+class Corridor:
+    """Where a point lies within ``width_m`` of some track, answered from a raster.
+
+    A lookup is two multiplications and a byte: for a radio that must set aside, before
+    decoding, the stations that cannot be on any track. Conservative: a point within
+    ``width_m`` of a track is always inside; one inside may be up to ``width_m`` + 2.5 cell
+    diagonals away. Outside the raster (the map's extent and the width) nothing is inside.
+    """
+
+    width_m: float
+    cell_m: float
+    lat_min_deg: float
+    lon_min_deg: float
+    cells_per_deg_lat: float
+    cells_per_deg_lon: float
+    rows: int
+    cols: int
+    cells: bytes
+
+    def __contains__(self, lat_lon: tuple[float, float]) -> bool:
+        i = (lat_lon[0] - self.lat_min_deg) * self.cells_per_deg_lat
+        j = (lat_lon[1] - self.lon_min_deg) * self.cells_per_deg_lon
+        if not (0.0 <= i < self.rows and 0.0 <= j < self.cols):   # also False for NaN
+            return False
+        return self.cells[int(i) * self.cols + int(j)] == 1
+
+
+def _corridor(lat: np.ndarray, lon: np.ndarray, width_m: float, cell_m: float, spacing_m: float) -> Corridor:
+    """The raster of :class:`Corridor` from track points ``spacing_m`` or less apart."""
+    m_per_deg_lat = 111_320.0
+    # a longitude degree shrinks towards the pole: the cell is sized where it is smallest,
+    # so no cell is wider than cell_m anywhere in the map
+    m_per_deg_lon = m_per_deg_lat * math.cos(math.radians(float(np.max(np.abs(lat)))))
+    # a point within width of the track is within this of a track point; 1 % for the
+    # degree lengths (WGS84 against the sphere, the latitude span of a city)
+    reach = 1.01 * width_m + spacing_m
+    margin = reach + 2.0 * cell_m
+    lat_min = float(lat.min()) - margin / m_per_deg_lat
+    lon_min = float(lon.min()) - margin / m_per_deg_lon
+    per_lat, per_lon = m_per_deg_lat / cell_m, m_per_deg_lon / cell_m
+    rows = int((float(lat.max()) - lat_min) * per_lat + margin / cell_m) + 1
+    cols = int((float(lon.max()) - lon_min) * per_lon + margin / cell_m) + 1
+    ci = np.unique(np.stack([((lat - lat_min) * per_lat).astype(int),
+                             ((lon - lon_min) * per_lon).astype(int)], axis=1), axis=0)
+    k = int(math.ceil(reach / cell_m)) + 1
+    marks = np.zeros((rows, cols), dtype=np.uint8)
+    for di in range(-k, k + 1):
+        for dj in range(-k, k + 1):
+            # the nearest two points of the two cells can be
+            if math.hypot(max(abs(di) - 1, 0), max(abs(dj) - 1, 0)) * cell_m <= reach:
+                marks[np.clip(ci[:, 0] + di, 0, rows - 1), np.clip(ci[:, 1] + dj, 0, cols - 1)] = 1
+    return Corridor(width_m, cell_m, lat_min, lon_min, per_lat, per_lon, rows, cols, marks.tobytes())
+
+
 class TrackMap:
     """Tracks in a metric CRS with projection queries.
 
@@ -208,6 +263,7 @@ class TrackMap:
         self.digest = ''   # set by from_geojson: SHA-256 (16 hex) of the map's content
         self.crs = crs
         self._fouling: dict[tuple, float] = {}
+        self._corridors: dict[tuple[float, float], Corridor] = {}
         self._located: dict[tuple[float, float, float], tuple[Projection, ...]] = {}
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
@@ -352,6 +408,17 @@ class TrackMap:
     def to_latlon(self, x: float, y: float) -> tuple[float, float]:
         lon, lat = self._to_lonlat.transform(x, y)
         return float(lat), float(lon)
+
+    def corridor(self, width_m: float, cell_m: float = 25.0) -> Corridor:
+        """The points within ``width_m`` of some track (:class:`Corridor`), built once."""
+        key = (width_m, cell_m)
+        got = self._corridors.get(key)
+        if got is None:
+            pts = self._index.data
+            lon, lat = self._to_lonlat.transform(pts[:, 0], pts[:, 1])
+            got = self._corridors[key] = _corridor(np.asarray(lat), np.asarray(lon), width_m, cell_m,
+                                                    self._index_spacing)
+        return got
 
     # -- queries -----------------------------------------------------------------
 

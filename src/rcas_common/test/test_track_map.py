@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from pyproj import Geod
 
@@ -293,3 +294,43 @@ def test_ids_listed_on_request(capsys):
     assert main([str(default_map_path('test_network.geojson')), '--ids']) == 0
     out = capsys.readouterr().out
     assert 'ids from id' in out and 'parallel\t550.0 m' in out and 'beyond#1' in out
+
+
+def _corridor_check(m: TrackMap, width_m: float, n: int, seed: int) -> tuple[int, int]:
+    """Random points around the map's tracks: (inside the corridor, within width exactly)."""
+    corridor = m.corridor(width_m)
+    rng = np.random.default_rng(seed)
+    pts = m._index.data[rng.integers(0, len(m._index.data), n)]
+    pts = pts + rng.uniform(-4 * width_m, 4 * width_m, pts.shape)
+    inside = near = 0
+    loose = width_m + 2.5 * corridor.cell_m * math.sqrt(2) + 3.0
+    for x, y in pts:
+        lat, lon = m.to_latlon(float(x), float(y))
+        exact = min((p.distance_m for p in m.nearby(float(x), float(y), loose + 10.0)), default=math.inf)
+        got = (lat, lon) in corridor
+        if exact <= width_m:
+            assert got, f'a point {exact:.1f} m from a track is outside the {width_m} m corridor'
+            near += 1
+        if got:
+            assert exact <= loose, f'a point {exact:.1f} m from every track is inside the {width_m} m corridor'
+            inside += 1
+    return inside, near
+
+
+def test_the_corridor_holds_every_point_near_a_track_and_none_far():
+    m = TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+    inside, near = _corridor_check(m, 100.0, 3000, seed=1)
+    assert near > 500 and inside < 1.6 * near
+    assert (math.nan, math.nan) not in m.corridor(100.0)
+    assert m.corridor(100.0) is m.corridor(100.0)
+
+
+@pytest.mark.skipif(not __import__('rcas_common.paths', fromlist=['x']).ostrava_map_path().exists(),
+                    reason='the Ostrava OSM map is not in ../shared/data')
+def test_the_corridor_of_the_ostrava_network():
+    from rcas_common.paths import ostrava_map_path
+
+    m = TrackMap.from_geojson_file(ostrava_map_path())
+    inside, near = _corridor_check(m, 100.0, 3000, seed=2)
+    assert near > 500 and inside < 1.6 * near
+    assert len(m.corridor(100.0).cells) < 4_000_000

@@ -12,7 +12,8 @@ The bridge applies the EN 302 637-2 CAM generation rules and the EN 302 637-3
 DENM lifecycle. Own CAMs and DENMs are signed (IEEE 1609.2 / TS 103 097) with the
 station's authorization ticket from ``pki_dir`` (:mod:`rcas_v2x_bridge.pki`); none
 goes out while the own estimate is invalid or older than ``own_state_timeout_s``.
-What comes in passes :class:`~rcas_v2x_bridge.guard.RadioGuard` (security mode,
+CAMs from senders far from every track of the map or from me are set aside unread
+(:class:`~rcas_v2x_bridge.guard.Screen`); what comes in passes :class:`~rcas_v2x_bridge.guard.RadioGuard` (security mode,
 freshness, duplicates, rate, plausibility). Every packet that is not a CAM/DENM it
 can read or trust is rejected with a reason, logged (throttled) and counted in
 /diagnostics; nothing is published from it.
@@ -42,12 +43,23 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 
 from rcas_common import ros
+from rcas_common.track_map import default_map_path, load_map
 from rcas_msgs.msg import BridgeHealth, Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
 from rcas_v2x_bridge import pki
 from rcas_v2x_bridge.cam_codec import CamFields
 from rcas_v2x_bridge.geonet import gn_mid
-from rcas_v2x_bridge.guard import MODES, Delivery, FairInbox, GuardConfig, RadioGuard, Rejection, source_key
+from rcas_v2x_bridge.guard import (
+    MODES,
+    Delivery,
+    FairInbox,
+    GuardConfig,
+    RadioGuard,
+    Rejection,
+    Screen,
+    peek,
+    source_key,
+)
 from rcas_v2x_bridge.link import PcapWriter
 from rcas_v2x_bridge.its import (
     EARTH_RADIUS_M,
@@ -116,6 +128,14 @@ class V2xBridgeNode(ros.GuardedNode):
             'inbox_rate_hz': (20.0, ros.float_param(
                 'Packets per second taken from one GN source (CAMs come at <= 10 Hz); more are dropped '
                 'before decoding', 1.0, 1000.0)),
+            'map_file': ('', ros.plain_param('Track map GeoJSON (empty: the bundled depot track)')),
+            'ignore_off_track_m': (100.0, ros.float_param(
+                'CAMs sent from farther than this from every track of the map are set aside unread '
+                '(before decoding and signature check; 0: none). Above the collision node\'s 50 m, '
+                'where a tram off the track is flagged as misbehaving', 0.0, 10000.0)),
+            'ignore_beyond_m': (1500.0, ros.float_param(
+                'CAMs sent from farther than this from my own position are set aside unread '
+                '(0: none)', 0.0, 100000.0)),
         })
         if p['radio'] not in MEDIA:
             raise ros.ConfigError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
@@ -146,6 +166,12 @@ class V2xBridgeNode(ros.GuardedNode):
                                 self.station_id, verifier, self.signer, self.counts)
         self.security_name = f"security {p['security']}, {pki_name}"
         self.budget_s = p['receive_budget_ms'] * 1e-3
+        corridor = None
+        if p['ignore_off_track_m'] > 0:
+            corridor = load_map(p['map_file'] or default_map_path()).corridor(p['ignore_off_track_m'])
+        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor)
+        self.own_position: tuple[float, float] | None = None
+        self.dds_ignored: Counter[str] = Counter()
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
         self.inbox_dropped_before = 0
 
@@ -175,7 +201,8 @@ class V2xBridgeNode(ros.GuardedNode):
             # and one executor wake-up serves a burst (a wake-up per packet cost more than
             # the decoding at 1000 CAMs/s: bench/bridge_throughput.py). 20 ms of latency at
             # most, against 100 ms between CAMs and between decisions.
-            self.inbox = FairInbox(per_source=p['inbox_per_source'], rate_hz=p['inbox_rate_hz'])
+            self.inbox = FairInbox(per_source=p['inbox_per_source'], rate_hz=p['inbox_rate_hz'],
+                                   screen=self.screen)
             self.create_timer(0.02, self.drain_inbox, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.medium = open_medium(p['radio'], gn_mid(self.station_id), p['radio_interface'],
                                       p['multicast_group'], p['radio_port'], p['pcap_path'] or None)
@@ -224,9 +251,11 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_state(self, state: TramState) -> None:
         self.latest = state
-        if self.medium is not None and state.valid:
-            # nearer stations go first when the channel is full
-            self.inbox.own_position = (state.latitude_deg, state.longitude_deg)
+        if state.valid:
+            self.own_position = (state.latitude_deg, state.longitude_deg)
+            if self.medium is not None:
+                # nearer stations go first when the channel is full
+                self.inbox.own_position = self.own_position
 
     def own_state_problem(self, t: float) -> tuple[str, str]:
         """Why our own state may not go on the air now: (reason, what to say), both '' when
@@ -289,7 +318,12 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.dds_frames_received += 1
-        self.on_packet(bytes(frame.data))
+        data = bytes(frame.data)
+        why = self.screen.why_ignored(peek(data), self.own_position)
+        if why:
+            self.dds_ignored[why] += 1
+            return
+        self.on_packet(data)
 
     def on_medium_packet(self, data: bytes, wall_s: float) -> None:
         """Reader thread: queue the packet under its source for the executor."""
@@ -451,6 +485,9 @@ class V2xBridgeNode(ros.GuardedNode):
             values['inbox dropped: source queue full'] = self.inbox.dropped
             values['inbox dropped: superseded by a newer packet'] = self.inbox.superseded
             values['inbox queued'] = self.inbox.size
+        ignored = self.inbox.ignored if self.medium is not None else self.dds_ignored
+        for why, n in sorted(ignored.items()):
+            values[f'CAMs ignored unread: {why}'] = n
         values.update(delays)
         values.update(self.fault_values())
         message = (f'station {self.station_id} on {self.medium_name}, {self.security_name}: '
