@@ -19,18 +19,23 @@ def main() -> None:
     f = CamFields(1001, 11, 12345, 49.8193888, 18.2516073, 230.0, 1.6, 72.0, 2.0, 10.83, 0.4,
                   'forward', 15.1, 2.48, -2.2, 'publicTransport')
     data = encode_cam(f)
-    enc, dec = [], []
+    enc, dec, hit = [], [], []
+    decode_cam(data)
     for _ in range(ns.n):
         t0 = time.perf_counter()
         encode_cam(f)
         t1 = time.perf_counter()
-        decode_cam(data)
+        decode_cam.__wrapped__(data)          # the decode itself, not its cache
         t2 = time.perf_counter()
+        decode_cam(data)
+        t3 = time.perf_counter()
         enc.append(t1 - t0)
         dec.append(t2 - t1)
-    e, d = statistics.median(enc), statistics.median(dec)
+        hit.append(t3 - t2)
+    e, d, h = statistics.median(enc), statistics.median(dec), statistics.median(hit)
     print(f'CAM of {len(data)} bytes: encode {e * 1e6:.0f} us, decode {d * 1e6:.0f} us (medians of {ns.n}); '
-          f'decoding 1000 CAMs/s takes {d * 1000 * 100:.1f} % of one core')
+          f'decoding 1000 CAMs/s takes {d * 1000 * 100:.1f} % of one core; the same bytes again '
+          f'(another bridge in the process) {h * 1e6:.1f} us')
 
 
 if __name__ == '__main__':

@@ -9,6 +9,7 @@ values are clamped to their valid range, NaN becomes the standard
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -145,8 +146,14 @@ def encode_cam(f: CamFields) -> bytes:
     return uper_encode(_CAM, value, 'CAM')
 
 
+@functools.lru_cache(maxsize=4096)
 def decode_cam(data: bytes) -> CamFields:
-    """SI fields of a UPER CAM (ItsPduHeader first)."""
+    """SI fields of a UPER CAM (ItsPduHeader first).
+
+    Remembered by its bytes (the fields are frozen): every tram's bridge in one process
+    hears the same CAM, and a UPER decode costs about 0.5 ms. A malformed CAM raises each
+    time.
+    """
     v = uper_decode(_CAM, data, 'CAM', MESSAGE_ID_CAM)
     params = v['cam']['camParameters']
     ref = params['basicContainer']['referencePosition']

@@ -122,10 +122,22 @@ def _check_signature(key: ec.EllipticCurvePublicKey, signature: tuple[str, dict]
     if r_kind not in ('x-only', 'compressed-y-0', 'compressed-y-1'):
         r = r['x'] if isinstance(r, dict) else r
     der = encode_dss_signature(int.from_bytes(r, 'big'), int.from_bytes(value['sSig'], 'big'))
+    # Several trams' bridges in one process check each CAM they all hear once. Only valid
+    # signatures are remembered; validity, PSID and region are still checked per call.
+    seen = (key.public_bytes(serialization.Encoding.X962, serialization.PublicFormat.CompressedPoint),
+            der, message)
+    if seen in _VALID_SIGNATURES:
+        return
     try:
         key.verify(der, message, ec.ECDSA(hashes.SHA256()))
     except InvalidSignature:
         raise SecurityError('signature invalid') from None
+    _VALID_SIGNATURES[seen] = None
+    if len(_VALID_SIGNATURES) > 8192:
+        _VALID_SIGNATURES.pop(next(iter(_VALID_SIGNATURES)))
+
+
+_VALID_SIGNATURES: dict[tuple[bytes, bytes, bytes], None] = {}   # insertion-ordered: the oldest go first
 
 
 # -- regions -----------------------------------------------------------------------
