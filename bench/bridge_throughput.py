@@ -15,6 +15,8 @@ window (/proc), so 100 % is one core. Also prints the encode, sign and verify co
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import os
 import socket
 import statistics
@@ -45,16 +47,26 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
+CENTRE = (49.8193888, 18.2516073)     # on the bundled depot track (the bridge's default map)
+SCATTERED = False                      # --screen: stations 100-1000 m around the centre
+
+
 def tram_cam(station: int, t: float) -> CamFields:
-    return CamFields(station, 11, generation_delta_time(t), 49.82 + station * 1e-5, 18.25, position_confidence_m=1.0,
+    lat, lon = 49.82 + station * 1e-5, 18.25
+    if SCATTERED:                      # as radio_flood's full channel: a ring of rings
+        angle, dist = 2 * math.pi * (station % 97) / 97, 100.0 + 900.0 * (station % 10) / 9
+        lat, lon = CENTRE[0] + dist * math.cos(angle) / 111195.0, CENTRE[1] + dist * math.sin(angle) / 71700.0
+    return CamFields(station, 11, generation_delta_time(t), lat, lon, position_confidence_m=1.0,
                      heading_deg=72.0, speed_mps=10.0 + station % 7, vehicle_length_m=31.4, vehicle_width_m=2.4,
                      longitudinal_acceleration_mps2=0.0, vehicle_role=None)
 
 
-def bridge_process(port: int, security: str) -> subprocess.Popen:
+def bridge_process(port: int, security: str, screen: bool) -> subprocess.Popen:
     cmd = [sys.executable, '-m', 'rcas_v2x_bridge.node', '--ros-args', '-p', 'radio:=udp',
            '-p', f'radio_port:={port}', '-p', 'station_id:=1', '-p', f'security:={security}',
            '-r', '__ns:=/bench']
+    if not screen:      # every CAM takes the full path (the cost of CAMs that can matter)
+        cmd += ['-p', 'ignore_off_track_m:=0.0', '-p', 'ignore_beyond_m:=0.0']
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -62,7 +74,7 @@ SIGNERS: dict[int, Signer] = {}
 
 
 def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams: int,
-            seconds: float, signed: bool) -> tuple[int, int, float, float]:
+            seconds: float, signed: bool, warm_up: bool = False) -> tuple[int, int, float, float]:
     """Send CAMs of ``trams`` stations at 10 Hz for ``seconds``; (sent, received, CPU %, send lag)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
@@ -78,7 +90,10 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
             t = start_wall + offset
             sid = 100 + i
             signer = SIGNERS.setdefault(sid, Signer(test_pki().ticket(sid))) if signed else None
-            plan.append((start_mono + offset, cam_packet(tram_cam(sid, t), t, signer)))
+            fields = tram_cam(sid, t)
+            if warm_up:           # on the track: published whatever the screen
+                fields = dataclasses.replace(fields, latitude_deg=CENTRE[0], longitude_deg=CENTRE[1])
+            plan.append((start_mono + offset, cam_packet(fields, t, signer)))
     sent, worst_lag = 0, 0.0
     cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
     for due, data in plan:
@@ -100,7 +115,12 @@ def main() -> None:
     parser.add_argument('--trams', type=int, nargs='+', default=[10, 50, 100, 200])
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--security', choices=('strict', 'off'), default='strict')
+    parser.add_argument('--screen', action='store_true',
+                        help='stations 100-1000 m around the depot track, the screen on (default: every CAM '
+                             'decoded and checked)')
     ns = parser.parse_args()
+    global SCATTERED
+    SCATTERED = ns.screen
     signed = ns.security == 'strict'
 
     enc = []
@@ -140,15 +160,16 @@ def main() -> None:
     diags: list = []
     node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diags.extend(
         s for s in m.status if s.name.endswith('v2x_bridge: radio')), 10)
-    proc = bridge_process(port, ns.security)
+    proc = bridge_process(port, ns.security, ns.screen)
     try:
         # warm-up: until the bridge is up and its publisher matched
         deadline = time.monotonic() + 20.0
         while not got and time.monotonic() < deadline:
-            measure(node, got, proc, port, 1, 0.5, signed)
+            measure(node, got, proc, port, 1, 0.5, signed, warm_up=True)
         if not got:
             raise SystemExit('the bridge never published a CAM')
-        print(f'security {ns.security}')
+        print(f'security {ns.security}, ' + ('stations 100-1000 m around, screen on' if ns.screen
+                                             else 'every CAM decoded and checked'))
         print('| trams x 10 Hz | CAMs/s | sent | published | dropped | bridge CPU [% of one core] | '
               'CPU per CAM [us] | sender lag max [ms] |')
         print('|---|---|---|---|---|---|---|---|')
