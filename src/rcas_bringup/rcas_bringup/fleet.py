@@ -35,7 +35,7 @@ import numpy as np
 
 from rcas_bringup.radio_flood import fix_to_warning
 from rcas_bringup.sensors import gnss_fix, imu_accel, tacho_speed
-from rcas_bringup.tram import create_nodes
+from rcas_bringup.tram import create_nodes, nodes_context
 
 SPACING_M = 45.0
 START_M = 20.0
@@ -80,7 +80,6 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
         window_start: Wall time the measured window starts (default: after ``settle_s``),
             the same for every process of a run.
     """
-    import rclpy
     from rclpy.node import Node
 
     from rcas_common import ros
@@ -97,11 +96,7 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
     if START_M + SPACING_M * (group - 1) > track.tracks['depot_1'].length_m:
         raise ValueError(f'{group} trams do not fit on the depot track {SPACING_M:.0f} m apart')
     out_dir = tempfile.mkdtemp(prefix='rcas_trams_')
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=ros.private_domain_id())
-    nodes: list = []
-    executor = None
-    try:
+    with nodes_context(ros.private_domain_id()) as (context, executor, nodes):
         names = []
         for k in hosted:
             ns = f'/tram_{k + 1}'
@@ -140,7 +135,6 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
                                        lambda m, k=k: states[k].append(time.time()), ros.STATE_QOS)
             feeder.create_subscription(CollisionWarning, f'{ns}/collision/warning',
                                        lambda m, k=k: decisions[k].append((time.time(), m)), ros.STATE_QOS)
-        executor = ros.make_executor(context, False)
         for n in nodes:
             executor.add_node(n)
 
@@ -153,12 +147,6 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
         spin(seconds)
         t1, cpu1 = time.time(), time.process_time()
         spin(0.5)
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown(context=context)
     span = t1 - t0
     inside = lambda ts: [t for t in ts if t0 <= t < t1]  # noqa: E731
     state_hz = [len(inside(s)) / span for s in states]

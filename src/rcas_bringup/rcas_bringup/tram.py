@@ -131,12 +131,11 @@ def graph_nodes(recorder: bool) -> tuple[tuple[str, str, str, str], ...]:
 
 
 @contextmanager
-def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None, use_sim_time: bool = False,
-                     overrides: Mapping[str, Sequence[str]] | None = None,
-                     domain_id: int | None = None, recorder: bool = False) -> Iterator[tuple[Any, Any, list[Any]]]:
-    """One tram's nodes in a context of their own on one executor (the EventsExecutor on
-    the wall clock, the SingleThreadedExecutor with sim time: ``ros.make_executor``):
-    (context, executor, nodes); destroyed and shut down on leaving.
+def nodes_context(domain_id: int | None = None, use_sim_time: bool = False) -> Iterator[tuple[Any, Any, list[Any]]]:
+    """A context of its own and its executor (the EventsExecutor on the wall clock, the
+    SingleThreadedExecutor with sim time: ``ros.make_executor``) for the nodes the caller
+    puts in the list: (context, executor, nodes); on leaving the executor is shut down,
+    the nodes destroyed and the context shut down.
 
     Args:
         domain_id: DDS domain (None: ROS_DOMAIN_ID, the live graph's).
@@ -150,10 +149,7 @@ def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None
     nodes: list[Any] = []
     executor = None
     try:
-        nodes = create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}), recorder)
         executor = ros.make_executor(context, use_sim_time)
-        for n in nodes:
-            executor.add_node(n)
         yield context, executor, nodes
     finally:
         if executor is not None:
@@ -161,6 +157,19 @@ def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@contextmanager
+def graph_in_process(namespace: str = '/tram_1', params_file: Path | None = None, use_sim_time: bool = False,
+                     overrides: Mapping[str, Sequence[str]] | None = None,
+                     domain_id: int | None = None, recorder: bool = False) -> Iterator[tuple[Any, Any, list[Any]]]:
+    """One tram's nodes in a context of their own on one executor (:func:`nodes_context`):
+    (context, executor, nodes); destroyed and shut down on leaving."""
+    with nodes_context(domain_id, use_sim_time) as (context, executor, nodes):
+        nodes += create_nodes(context, namespace, params_file, use_sim_time, dict(overrides or {}), recorder)
+        for n in nodes:
+            executor.add_node(n)
+        yield context, executor, nodes
 
 
 def executable(pkg: str, exe: str) -> list[str]:
