@@ -98,6 +98,9 @@ class CollisionNode(ros.GuardedNode):
                 '0: the paper', 0.0, 5.0)),
         })
         self.map = load_map(p['map_file'] or default_map_path())
+        # a CAM's position inside this raster is within 47 m (outer_m) of a track, so not
+        # off every track: 0.2 us against 0.25 ms for the projection; 250 kB for Ostrava
+        self.on_track = self.map.corridor(15.0, 10.0)
         self.config = DecisionConfig(
             reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
@@ -183,14 +186,16 @@ class CollisionNode(ros.GuardedNode):
         flag = cam.misbehaviour
         if cam.station_type == Cam.STATION_TYPE_TRAM:
             # a tram is on a track: one well inside my map yet far from every track is not
-            # what it says it is (ETSI TR 103 460 style plausibility; the bridge has no map)
-            x, y = self.map.to_xy(cam.latitude_deg, cam.longitude_deg)
-            off = self.map.distance_to_nearest(x, y)
-            if off > OFF_TRACK_M and self.map.covers(x, y):
-                self.counts['misbehaviour: tram off every track'] += 1
-                self.get_logger().error(f'tram {cam.station_id} reports a position {off:.0f} m from every track '
-                                        '(misbehaviour)', throttle_duration_sec=1.0)
-                flag = '; '.join(f for f in (flag, f'tram off every track ({off:.0f} m)') if f)
+            # what it says it is (ETSI TR 103 460 style plausibility; the bridge only sets aside
+            # CAMs from beyond 100 m). Inside the on_track raster it is surely on a track.
+            if (cam.latitude_deg, cam.longitude_deg) not in self.on_track:
+                x, y = self.map.to_xy(cam.latitude_deg, cam.longitude_deg)
+                off = self.map.distance_to_nearest(x, y)
+                if off > OFF_TRACK_M and self.map.covers(x, y):
+                    self.counts['misbehaviour: tram off every track'] += 1
+                    self.get_logger().error(f'tram {cam.station_id} reports a position {off:.0f} m from every '
+                                            'track (misbehaviour)', throttle_duration_sec=1.0)
+                    flag = '; '.join(f for f in (flag, f'tram off every track ({off:.0f} m)') if f)
         self.others[cam.station_id] = Other(
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,

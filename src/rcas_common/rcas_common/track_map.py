@@ -181,34 +181,37 @@ class Corridor:
     """Where a point lies within ``width_m`` of some track, answered from a raster.
 
     A lookup is two multiplications and a byte: for a radio that must set aside, before
-    decoding, the stations that cannot be on any track. Conservative: a point within
-    ``width_m`` of a track is always inside; one inside may be up to ``width_m`` + 2.5 cell
-    diagonals away. Outside the raster (the map's extent and the width) nothing is inside.
+    decoding, the stations that cannot be on any track, and for a decision that must know
+    quickly that a tram is on one. A point within ``width_m`` of a track is always inside;
+    one inside is at most ``outer_m`` from a track (the width, the index spacing and two
+    cell diagonals). Outside the raster (the map's extent and the width) nothing is inside.
     """
 
     width_m: float
     cell_m: float
+    outer_m: float
     lat_min_deg: float
     lon_min_deg: float
     cells_per_deg_lat: float
     cells_per_deg_lon: float
     rows: int
     cols: int
-    cells: bytes
+    cells: bytes          # one bit a cell, row-major, least significant bit first
 
     def __contains__(self, lat_lon: tuple[float, float]) -> bool:
         i = (lat_lon[0] - self.lat_min_deg) * self.cells_per_deg_lat
         j = (lat_lon[1] - self.lon_min_deg) * self.cells_per_deg_lon
         if not (0.0 <= i < self.rows and 0.0 <= j < self.cols):   # also False for NaN
             return False
-        return self.cells[int(i) * self.cols + int(j)] == 1
+        k = int(i) * self.cols + int(j)
+        return bool(self.cells[k >> 3] >> (k & 7) & 1)
 
 
 def _corridor(lat: np.ndarray, lon: np.ndarray, width_m: float, cell_m: float, spacing_m: float) -> Corridor:
     """The raster of :class:`Corridor` from track points ``spacing_m`` or less apart."""
     m_per_deg_lat = 111_320.0
-    # a longitude degree shrinks towards the pole: the cell is sized where it is smallest,
-    # so no cell is wider than cell_m anywhere in the map
+    # a longitude degree shrinks towards the pole: the cell is sized where a degree is
+    # shortest, so no cell is narrower than cell_m (none within the width is missed)
     m_per_deg_lon = m_per_deg_lat * math.cos(math.radians(float(np.max(np.abs(lat)))))
     # a point within width of the track is within this of a track point; 1 % for the
     # degree lengths (WGS84 against the sphere, the latitude span of a city)
@@ -228,7 +231,11 @@ def _corridor(lat: np.ndarray, lon: np.ndarray, width_m: float, cell_m: float, s
             # the nearest two points of the two cells can be
             if math.hypot(max(abs(di) - 1, 0), max(abs(dj) - 1, 0)) * cell_m <= reach:
                 marks[np.clip(ci[:, 0] + di, 0, rows - 1), np.clip(ci[:, 1] + dj, 0, cols - 1)] = 1
-    return Corridor(width_m, cell_m, lat_min, lon_min, per_lat, per_lon, rows, cols, marks.tobytes())
+    # a point in a marked cell: within two cell diagonals of a cell within reach of a track
+    # point; 1 % for the cells' spread in metres across the map
+    outer = 1.01 * (reach + 2.0 * math.sqrt(2.0) * cell_m)
+    return Corridor(width_m, cell_m, outer, lat_min, lon_min, per_lat, per_lon, rows, cols,
+                    np.packbits(marks.ravel(), bitorder='little').tobytes())
 
 
 class TrackMap:

@@ -296,14 +296,14 @@ def test_ids_listed_on_request(capsys):
     assert 'ids from id' in out and 'parallel\t550.0 m' in out and 'beyond#1' in out
 
 
-def _corridor_check(m: TrackMap, width_m: float, n: int, seed: int) -> tuple[int, int]:
+def _corridor_check(m: TrackMap, width_m: float, n: int, seed: int, cell_m: float = 25.0) -> tuple[int, int]:
     """Random points around the map's tracks: (inside the corridor, within width exactly)."""
-    corridor = m.corridor(width_m)
+    corridor = m.corridor(width_m, cell_m)
     rng = np.random.default_rng(seed)
     pts = m._index.data[rng.integers(0, len(m._index.data), n)]
     pts = pts + rng.uniform(-4 * width_m, 4 * width_m, pts.shape)
     inside = near = 0
-    loose = width_m + 2.5 * corridor.cell_m * math.sqrt(2) + 3.0
+    loose = corridor.outer_m
     for x, y in pts:
         lat, lon = m.to_latlon(float(x), float(y))
         exact = min((p.distance_m for p in m.nearby(float(x), float(y), loose + 10.0)), default=math.inf)
@@ -321,6 +321,9 @@ def test_the_corridor_holds_every_point_near_a_track_and_none_far():
     m = TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
     inside, near = _corridor_check(m, 100.0, 3000, seed=1)
     assert near > 500 and inside < 1.6 * near
+    # the collision node's "surely on a track" raster: fine cells, a tight outer bound
+    inside, near = _corridor_check(m, 15.0, 3000, seed=3, cell_m=10.0)
+    assert near > 300 and m.corridor(15.0, 10.0).outer_m < 50.0
     assert (math.nan, math.nan) not in m.corridor(100.0)
     assert m.corridor(100.0) is m.corridor(100.0)
 
@@ -333,4 +336,4 @@ def test_the_corridor_of_the_ostrava_network():
     m = TrackMap.from_geojson_file(ostrava_map_path())
     inside, near = _corridor_check(m, 100.0, 3000, seed=2)
     assert near > 500 and inside < 1.6 * near
-    assert len(m.corridor(100.0).cells) < 4_000_000
+    assert len(m.corridor(100.0).cells) < 100_000 and len(m.corridor(15.0, 10.0).cells) < 500_000
