@@ -80,8 +80,17 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
     got.clear()
-    # every packet made (and signed) ahead, stamped with the time it is due
-    lead = 1.0 + trams * seconds * 10 * (1.0e-3 if signed else 0.4e-3)   # encoding and signing ahead
+    # every packet made (and signed) ahead, stamped with the time it is due: time 50 of
+    # them first to know how far ahead on this machine now (its load varies)
+    if signed:            # the stations' tickets first (a key pair and a certificate each)
+        for i in range(trams):
+            if 100 + i not in SIGNERS:
+                SIGNERS[100 + i] = Signer(test_pki().ticket(100 + i))
+    t_probe = time.perf_counter()
+    for k in range(50):
+        cam_packet(tram_cam(100 + k % trams, 1.7e9), 1.7e9, SIGNERS[100 + k % trams] if signed else None)
+    per_packet = (time.perf_counter() - t_probe) / 50
+    lead = 1.0 + 1.5 * trams * seconds * 10 * per_packet
     start_wall, start_mono = time.time() + lead, time.monotonic() + lead
     plan = []
     for k in range(int(seconds * 10)):
@@ -97,8 +106,11 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
     sent, worst_lag = 0, 0.0
     cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
     for due, data in plan:
+        # the bench's own node is served only when there is time to spare: at 3 000/s a
+        # spin per packet made the sender fall seconds behind
         while (left := due - time.monotonic()) > 0:
-            rclpy.spin_once(node, timeout_sec=min(left, 0.002))
+            if left > 0.001:
+                rclpy.spin_once(node, timeout_sec=min(left - 0.0005, 0.002))
         worst_lag = max(worst_lag, time.monotonic() - due)
         sock.sendto(data, (DEFAULT_GROUP, port))
         sent += 1
