@@ -36,6 +36,7 @@ import numpy as np
 from rcas_bringup.radio_flood import fix_to_warning
 from rcas_bringup.sensors import gnss_fix, imu_accel, tacho_speed
 from rcas_bringup.tram import create_nodes, nodes_context
+from rcas_common.testing import spin_until
 
 SPACING_M = 45.0
 START_M = 20.0
@@ -59,6 +60,11 @@ class FleetRun:
     def live(self) -> bool:
         return (self.state_hz_min >= LIVE_HZ and self.judged_hz_min >= LIVE_HZ
                 and self.latency_p99_s <= LIVE_P99_S)
+
+
+def _radio_ports() -> int:
+    """The first of this run's UDP ports (one per group), apart from other runs' on the host."""
+    return 21000 + (os.getpid() % 400) * 20
 
 
 def run(trams: int, neighbours: int = 20, seconds: float = 20.0, settle_s: float = 4.0,
@@ -91,12 +97,12 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
     if trams < 1 or neighbours < 0:
         raise ValueError('at least one tram, and no negative neighbours')
     group = neighbours + 1
-    port = port or 21000 + (os.getpid() % 400) * 20
+    port = port or _radio_ports()
     track = load_map(default_map_path())
     if START_M + SPACING_M * (group - 1) > track.tracks['depot_1'].length_m:
         raise ValueError(f'{group} trams do not fit on the depot track {SPACING_M:.0f} m apart')
-    out_dir = tempfile.mkdtemp(prefix='rcas_trams_')
-    with nodes_context(ros.private_domain_id()) as (context, executor, nodes):
+    with tempfile.TemporaryDirectory(prefix='rcas_trams_') as out_dir, \
+            nodes_context(ros.private_domain_id()) as (context, executor, nodes):
         names = []
         for k in hosted:
             ns = f'/tram_{k + 1}'
@@ -138,15 +144,11 @@ def _part(trams: int, neighbours: int, seconds: float, security: str, port: int 
         for n in nodes:
             executor.add_node(n)
 
-        def spin(duration: float) -> None:
-            end = time.time() + duration
-            while time.time() < end:
-                executor.spin_once(timeout_sec=0.05)
-        spin(settle_s if window_start is None else max(window_start - time.time(), 0.0))
+        spin_until(executor, lambda: False, settle_s if window_start is None else window_start - time.time())
         t0, cpu0 = time.time(), time.process_time()
-        spin(seconds)
+        spin_until(executor, lambda: False, seconds)
         t1, cpu1 = time.time(), time.process_time()
-        spin(0.5)
+        spin_until(executor, lambda: False, 0.5)
     span = t1 - t0
     inside = lambda ts: [t for t in ts if t0 <= t < t1]  # noqa: E731
     state_hz = [len(inside(s)) / span for s in states]
@@ -172,7 +174,7 @@ def run_processes(trams: int, processes: int, neighbours: int = 20, seconds: flo
     process runs on one core): every process on the same radio ports, one window."""
     import subprocess
 
-    port = 21000 + (os.getpid() % 400) * 20
+    port = _radio_ports()
     start = time.time() + 12.0 + 0.4 * trams / processes         # every graph up and settled by then
     cuts = np.linspace(0, trams, processes + 1).astype(int)
     children = [subprocess.Popen(

@@ -37,7 +37,8 @@ from sensor_msgs.msg import NavSatFix, NavSatStatus
 
 from rcas_bringup.tram import graph_in_process
 from rcas_common import ros
-from rcas_common.track_map import TrackMap, default_map_path
+from rcas_common.testing import spin_until
+from rcas_common.track_map import default_map_path, load_map
 from rcas_msgs.msg import Cam, CollisionWarning, TramState
 
 NS = '/tram_1'
@@ -184,7 +185,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
     if mode not in MODES:
         raise ValueError(f'mode {mode!r} is not one of {MODES}')
     port = port or 18947 + (os.getpid() % 500)
-    track = TrackMap.from_geojson_file(default_map_path())
+    track = load_map(default_map_path())   # the graph's own copy
     start_s = 300.0 if approach_mps <= 0 else 200.0
     ahead = track.point_at('depot_1', start_s + (60.0 if approach_mps <= 0 else 200.0))
     moving_from: list[float] = []           # wall time my tram starts (the flood's start)
@@ -210,9 +211,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         executor.add_node(probe)
 
         def spin(duration: float) -> None:
-            end = time.time() + duration
-            while time.time() < end:
-                executor.spin_once(timeout_sec=0.01)
+            spin_until(executor, lambda: False, duration)
         spin(3.0)                                   # the estimate settles, CAMs of ours go out
         sender = subprocess.Popen(
             [sys.executable, '-c', SENDER, str(port), mode, str(seconds), str(rate), str(stations),
@@ -238,7 +237,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         bridge = next(n for n in nodes if n.get_name() == 'v2x_bridge')
         counts = dict(bridge.counts)
         inbox = bridge.inbox
-        ignored = dict(inbox.ignored)
+        ignored = dict(bridge.screen.ignored)
         read = bridge.medium.received
         probe.destroy_node()
     sent, real_sent = map(int, lines[1].split())

@@ -383,31 +383,35 @@ def peek(data: bytes) -> Peek:
         return _NOWHERE
 
 
-@dataclass(frozen=True)
+@dataclass
 class Screen:
     """Which CAMs can matter, judged from the GN header alone, before any decoding or
     signature check (about 1 ms a CAM: ECDSA, UPER, the DDS hop, the decision's map look-up).
 
     A CAM (single-hop broadcast) whose sender is farther than ``corridor.width_m`` from
     every track of the map, or farther than ``beyond_m`` from my position, is set aside
-    unread. The GN source position is the sender's own (the CAM's reference position comes
-    from the same receiver); it is not verified, but a forged one can only make a packet
-    be dropped, which a forger could have done by not sending. DENMs and packets whose
-    headers cannot be read always take the full path.
+    unread and counted in ``ignored`` per reason. The GN source position is the sender's
+    own (the CAM's reference position comes from the same receiver); it is not verified,
+    but a forged one can only make a packet be dropped, which a forger could have done by
+    not sending. DENMs and packets whose headers cannot be read always take the full path.
     """
 
     beyond_m: float = math.inf
     corridor: Corridor | None = None
+    ignored: Counter = field(default_factory=Counter)
 
-    def why_ignored(self, seen: Peek, own_position: tuple[float, float] | None) -> str:
-        """'' when the packet goes on, else why it is set aside (a stable text, counted)."""
+    def admits(self, seen: Peek, own_position: tuple[float, float] | None) -> bool:
+        """Whether the packet goes on; if not, its reason is counted."""
         if seen.header_type != 0x50 or seen.position is None:
-            return ''
+            return True
         if self.corridor is not None and seen.position not in self.corridor:
-            return f'farther than {self.corridor.width_m:.0f} m from every track'
-        if own_position is not None and distance_m(*own_position, *seen.position) > self.beyond_m:
-            return f'farther than {self.beyond_m:.0f} m from me'
-        return ''
+            why = f'farther than {self.corridor.width_m:.0f} m from every track'
+        elif own_position is not None and distance_m(*own_position, *seen.position) > self.beyond_m:
+            why = f'farther than {self.beyond_m:.0f} m from me'
+        else:
+            return True
+        self.ignored[why] += 1
+        return False
 
 
 def source_key(data: bytes) -> bytes:
@@ -425,7 +429,7 @@ def _digest_signer(data: bytes) -> bool:
 class FairInbox:
     """Packets from the reader thread, queued per GN source and taken round-robin.
 
-    First the ``screen`` sets aside the CAMs that cannot matter (counted in ``ignored``).
+    First the ``screen`` sets aside the CAMs that cannot matter (counted in its ``ignored``).
     Each source has a token bucket (``rate_hz``, ``burst``): a station sends CAMs at most at
     10 Hz and DENM repetitions beside them, so packets beyond twice that are dropped on
     arrival, before any decoding or signature check (counted in ``rate_dropped``). What is
@@ -452,14 +456,11 @@ class FairInbox:
     max_age_priority_s: float = 2.0
     unknown_distance_m: float = 5000.0
     screen: Screen = field(default_factory=Screen)
-    ignored: Counter = field(default_factory=Counter)   # CAMs set aside by the screen, per reason
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def put(self, data: bytes, wall_s: float) -> None:
         seen = peek(data)
-        why = self.screen.why_ignored(seen, self.own_position)
-        if why:
-            self.ignored[why] += 1
+        if not self.screen.admits(seen, self.own_position):
             return
         source = seen.mid
         # CAMs (single-hop) and DENMs (geo-broadcast) queue apart: a CAM never supersedes a DENM

@@ -171,7 +171,6 @@ class V2xBridgeNode(ros.GuardedNode):
             corridor = load_map(p['map_file'] or default_map_path()).corridor(p['ignore_off_track_m'])
         self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor)
         self.own_position: tuple[float, float] | None = None
-        self.dds_ignored: Counter[str] = Counter()
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
         self.inbox_dropped_before = 0
 
@@ -319,11 +318,8 @@ class V2xBridgeNode(ros.GuardedNode):
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.dds_frames_received += 1
         data = bytes(frame.data)
-        why = self.screen.why_ignored(peek(data), self.own_position)
-        if why:
-            self.dds_ignored[why] += 1
-            return
-        self.on_packet(data)
+        if self.screen.admits(peek(data), self.own_position):
+            self.on_packet(data)
 
     def on_medium_packet(self, data: bytes, wall_s: float) -> None:
         """Reader thread: queue the packet under its source for the executor."""
@@ -485,8 +481,7 @@ class V2xBridgeNode(ros.GuardedNode):
             values['inbox dropped: source queue full'] = self.inbox.dropped
             values['inbox dropped: superseded by a newer packet'] = self.inbox.superseded
             values['inbox queued'] = self.inbox.size
-        ignored = self.inbox.ignored if self.medium is not None else self.dds_ignored
-        for why, n in sorted(ignored.items()):
+        for why, n in sorted(self.screen.ignored.items()):
             values[f'CAMs ignored unread: {why}'] = n
         values.update(delays)
         values.update(self.fault_values())

@@ -299,20 +299,20 @@ def test_the_screen_sets_aside_cams_from_off_the_track_or_far_away_unread(world)
     box.put(at(2, on.latitude_deg + 60 * north, on.longitude_deg), T)      # beside it: still read
     box.put(at(3, on.latitude_deg + 180 * north, on.longitude_deg), T)     # a street away
     box.put(at(4, on.latitude_deg + 5000 * north, on.longitude_deg), T)    # another town
-    assert box.size == 2 and box.ignored == {'farther than 100 m from every track': 2}
+    assert box.size == 2 and box.screen.ignored == {'farther than 100 m from every track': 2}
     # on the line of the track 3 km on, the map has no track: nothing there can matter
     far = track.point_at('depot_1', 1000.0)
     box.put(at(5, far.latitude_deg, far.longitude_deg + 2000 / 71_700.0), T)
-    assert box.ignored['farther than 100 m from every track'] == 3
+    assert box.screen.ignored['farther than 100 m from every track'] == 3
     # without the map: only the range
     box = FairInbox(screen=Screen(beyond_m=1500.0), own_position=(me.latitude_deg, me.longitude_deg))
     box.put(at(4, on.latitude_deg + 5000 * north, on.longitude_deg), T)
     box.put(at(3, on.latitude_deg + 180 * north, on.longitude_deg), T)
-    assert box.size == 1 and box.ignored == {'farther than 1500 m from me': 1}
+    assert box.size == 1 and box.screen.ignored == {'farther than 1500 m from me': 1}
     # a DENM from afar always takes the full path; so does a packet whose headers are odd
     src = source_vector(9, 11, T, on.latitude_deg + 5000 * north, on.longitude_deg, 0.0, 0.0)
     denm = DenmFields(9, 9, 3, timestamp_its_ms(T), timestamp_its_ms(T), on.latitude_deg, on.longitude_deg, 11,
                       validity_duration_s=2.0, transmission_interval_s=0.5, cause_code=97, sub_cause_code=1)
     box.put(denm_packet(denm, src, 1, 500, signer(9), T), T)
     box.put(b'\x11\x00', T)
-    assert box.size == 3 and sum(box.ignored.values()) == 1
+    assert box.size == 3 and sum(box.screen.ignored.values()) == 1
