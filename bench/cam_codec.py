@@ -1,4 +1,4 @@
-"""Cost of the CAM codec (pycrate UPER), measured in one run.
+"""Cost of the CAM codec (UPER: pycrate, and the direct reader of common CAMs), measured in one run.
 
     . scripts/env.sh && python bench/cam_codec.py [--n 2000]
 """
@@ -9,7 +9,7 @@ import argparse
 import statistics
 import time
 
-from rcas_v2x_bridge.cam_codec import CamFields, decode_cam, encode_cam
+from rcas_v2x_bridge.cam_codec import CamFields, _decode_any, decode_cam, encode_cam
 
 
 def main() -> None:
@@ -19,7 +19,7 @@ def main() -> None:
     f = CamFields(1001, 11, 12345, 49.8193888, 18.2516073, 230.0, 1.6, 72.0, 2.0, 10.83, 0.4,
                   'forward', 15.1, 2.48, -2.2, 'publicTransport')
     data = encode_cam(f)
-    enc, dec, hit = [], [], []
+    enc, dec, slow, hit = [], [], [], []
     decode_cam(data)
     for _ in range(ns.n):
         t0 = time.perf_counter()
@@ -29,12 +29,16 @@ def main() -> None:
         t2 = time.perf_counter()
         decode_cam(data)
         t3 = time.perf_counter()
+        _decode_any(data)                      # pycrate, as for a CAM of another shape
+        t4 = time.perf_counter()
         enc.append(t1 - t0)
         dec.append(t2 - t1)
         hit.append(t3 - t2)
-    e, d, h = statistics.median(enc), statistics.median(dec), statistics.median(hit)
-    print(f'CAM of {len(data)} bytes: encode {e * 1e6:.0f} us, decode {d * 1e6:.0f} us (medians of {ns.n}); '
-          f'decoding 1000 CAMs/s takes {d * 1000 * 100:.1f} % of one core; the same bytes again '
+        slow.append(t4 - t3)
+    e, d, p, h = (statistics.median(x) for x in (enc, dec, slow, hit))
+    print(f'CAM of {len(data)} bytes (medians of {ns.n}): encode {e * 1e6:.0f} us; decode {d * 1e6:.1f} us '
+          f'read directly, {p * 1e6:.0f} us by pycrate ({p / d:.0f} x); decoding 1000 CAMs/s takes '
+          f'{d * 1000 * 100:.1f} % of one core ({p * 1000 * 100:.1f} % by pycrate); the same bytes again '
           f'(another bridge in the process) {h * 1e6:.1f} us')
 
 

@@ -146,14 +146,146 @@ def encode_cam(f: CamFields) -> bytes:
     return uper_encode(_CAM, value, 'CAM')
 
 
+_DRIVE_DIRECTIONS = ('forward', 'backward', 'unavailable')
+_VEHICLE_ROLES = ('default', 'publicTransport', 'specialTransport', 'dangerousGoods', 'roadWork',
+                  'rescue', 'emergency', 'safetyCar', 'agriculture', 'commercial', 'military',
+                  'roadOperator', 'taxi', 'reserved1', 'reserved2', 'reserved3')
+
+
+def _si(station_id: int, station_type: int, delta: int, lat: int, lon: int, alt: int, semi: int,
+        heading: int, heading_conf: int, speed: int, speed_conf: int, drive: str, length: int,
+        width: int, accel: int, role: str | None, version: int) -> CamFields:
+    """CamFields of a CAM's ETSI integers (one home for both readers)."""
+    return CamFields(
+        station_id=station_id, station_type=station_type, generation_delta_time=delta,
+        latitude_deg=from_etsi(lat, 1e7, 900000001),
+        longitude_deg=from_etsi(lon, 1e7, 1800000001),
+        altitude_m=from_etsi(alt, 100, 800001),
+        position_confidence_m=math.nan if semi >= 4094 else semi / 100,
+        heading_deg=from_etsi(heading, 10, 3601),
+        heading_confidence_deg=math.nan if heading_conf >= 126 else heading_conf / 10,
+        speed_mps=from_etsi(speed, 100, 16383),
+        speed_confidence_mps=math.nan if speed_conf >= 126 else speed_conf / 100,
+        drive_direction=drive,
+        vehicle_length_m=from_etsi(length, 10, 1023),
+        vehicle_width_m=from_etsi(width, 10, 62),
+        longitudinal_acceleration_mps2=from_etsi(accel, 10, 161),
+        vehicle_role=role, protocol_version=version)
+
+
+# Bit widths of the CAM's fixed part in UPER (ITS_CAM_2, CDD 1.3.1): every field up to the
+# yaw rate is a constrained whole number or root enumeration of a fixed width.
+_FIXED = (8, 8, 32, 16,            # protocolVersion, messageID, stationID, generationDeltaTime
+          1, 1, 1,                 # camParameters: extension bit, lowFrequency, specialVehicle present
+          1, 8,                    # basicContainer: extension bit, stationType
+          31, 32, 12, 12, 12,      # latitude, longitude, semiMajor, semiMinor, semiMajorOrientation
+          20, 4,                   # altitudeValue, altitudeConfidence
+          1, 1,                    # highFrequencyContainer: extension bit, alternative
+          7,                       # basicVehicleContainerHighFrequency: which optional fields follow
+          12, 7, 14, 7, 2,         # headingValue, headingConfidence, speedValue, speedConfidence, driveDirection
+          10, 3, 6,                # vehicleLengthValue, vehicleLengthConfidenceIndication, vehicleWidth
+          9, 7, 11, 3,             # longitudinalAcceleration value, confidence; curvature value, confidence
+          1, 2, 16, 4)             # curvatureCalculationMode extension bit, value; yawRate value, confidence
+_FIXED_BITS = sum(_FIXED)
+# The largest valid raw value of each field (its range less one), where the width allows more.
+_FIXED_MAX = {9: 1800000001, 10: 3600000001, 13: 3601, 14: 900001, 19: 3601, 20: 126, 22: 126,
+              23: 2, 24: 1022, 25: 4, 26: 61, 27: 321, 28: 102, 29: 2046, 32: 2, 33: 65533, 34: 8}
+
+# The optional fields of the high-frequency container, in order: (width, largest valid raw
+# value or None) of each part. cenDsrcTollingZone: extension bit, its ID present, latitude,
+# longitude (then the ID's 27 bits when present).
+_HF_OPTIONAL = (((7, None),), ((4, None),), ((10, None), (7, 126)), ((9, 321), (7, 102)),
+                ((9, 321), (7, 102)), ((3, None),), ((1, 0), (1, None), (31, 1800000001), (32, 3600000001)))
+
+
+def _skip(n: int, pos: int, parts: tuple[tuple[int, int | None], ...]) -> int:
+    """The bit position after fields of the given widths (-1: truncated or out of range)."""
+    for width, top in parts:
+        if pos < width:
+            return -1
+        pos -= width
+        if top is not None and (n >> pos) & ((1 << width) - 1) > top:
+            return -1
+    return pos
+
+
+def _read_common(data: bytes) -> CamFields | None:
+    """The CAM read straight from its bits when it has the common shape: no extensions, no
+    special-vehicle container, a basic low-frequency container if any. Anything else (or any value outside its range) gives None: pycrate
+    reads it (or rejects it). The bytes after the last field are not read, as pycrate
+    does not.
+    """
+    total = 8 * len(data)
+    if total < _FIXED_BITS:
+        return None
+    n = int.from_bytes(data, 'big')
+    pos, raw = total, []
+    for width in _FIXED:
+        pos -= width
+        raw.append((n >> pos) & ((1 << width) - 1))
+    for k, top in _FIXED_MAX.items():
+        if raw[k] > top:
+            return None
+    # extensions, an RSU high-frequency container, special vehicles
+    if raw[4] or raw[6] or raw[7] or raw[16] or raw[17] or raw[31]:
+        return None
+    for k, parts in enumerate(_HF_OPTIONAL):
+        if raw[18] & (0x40 >> k):
+            pos = _skip(n, pos, parts)
+            if pos < 0:
+                return None
+            if k == 6 and (n >> (pos + 63)) & 1:      # the tolling zone's ID
+                pos = _skip(n, pos, ((27, None),))
+                if pos < 0:
+                    return None
+    role = None
+    if raw[5]:                            # lowFrequencyContainer: extension bit, vehicleRole,
+        if pos < 1 + 4 + 8 + 6:           # exteriorLights, pathHistory's length
+            return None
+        pos -= 1
+        if (n >> pos) & 1:
+            return None
+        pos -= 4
+        role = _VEHICLE_ROLES[(n >> pos) & 0xF]
+        pos -= 8 + 6
+        points = (n >> pos) & 0x3F
+        if points > 40:
+            return None
+        for _ in range(points):           # PathPoint: pathDeltaTime present, 18 + 18 + 15 bits
+            if pos < 52:
+                return None
+            pos -= 1
+            timed = (n >> pos) & 1
+            pos -= 51
+            if (n >> pos) & 0x7FFF > 25500:
+                return None
+            if timed:                     # PathDeltaTime (1..65535, ...): extension bit first
+                pos = _skip(n, pos, ((1, 0), (16, 65534)))
+                if pos < 0:
+                    return None
+    return _si(raw[2], raw[8], raw[3], raw[9] - 900000000, raw[10] - 1800000000, raw[14] - 100000,
+               raw[11], raw[19], raw[20] + 1, raw[21], raw[22] + 1, _DRIVE_DIRECTIONS[raw[23]],
+               raw[24] + 1, raw[26] + 1, raw[27] - 160, role, raw[0])
+
+
 @functools.lru_cache(maxsize=4096)
 def decode_cam(data: bytes) -> CamFields:
     """SI fields of a UPER CAM (ItsPduHeader first).
 
-    Remembered by its bytes (the fields are frozen): every tram's bridge in one process
-    hears the same CAM, and a UPER decode costs about 0.5 ms. A malformed CAM raises each
-    time.
+    A CAM of the common shape is read straight from its bits (about 20 us); any other
+    goes through pycrate (about 150 us, 0.4 ms in a busy graph), which also rejects what
+    is malformed. Remembered by its bytes (the fields are frozen): every tram's bridge in
+    one process hears the same CAM. A malformed CAM raises each time.
     """
+    if len(data) >= 6 and data[0] == PROTOCOL_VERSION and data[1] == MESSAGE_ID_CAM:
+        fields = _read_common(data)
+        if fields is not None:
+            return fields
+    return _decode_any(data)
+
+
+def _decode_any(data: bytes) -> CamFields:
+    """SI fields of any UPER CAM, by pycrate."""
     v = uper_decode(_CAM, data, 'CAM', MESSAGE_ID_CAM)
     params = v['cam']['camParameters']
     ref = params['basicContainer']['referencePosition']
@@ -162,26 +294,11 @@ def decode_cam(data: bytes) -> CamFields:
         raise CodecError('high-frequency container is not a vehicle one', kind)
     lf = params.get('lowFrequencyContainer')
     role = lf[1].get('vehicleRole') if lf and lf[0] == 'basicVehicleContainerLowFrequency' else None
-    semi = ref['positionConfidenceEllipse']['semiMajorConfidence']
-    return CamFields(
-        station_id=v['header']['stationID'],
-        station_type=params['basicContainer']['stationType'],
-        generation_delta_time=v['cam']['generationDeltaTime'],
-        latitude_deg=from_etsi(ref['latitude'], 1e7, 900000001),
-        longitude_deg=from_etsi(ref['longitude'], 1e7, 1800000001),
-        altitude_m=from_etsi(ref['altitude']['altitudeValue'], 100, 800001),
-        position_confidence_m=math.nan if semi >= 4094 else semi / 100,
-        heading_deg=from_etsi(hf['heading']['headingValue'], 10, 3601),
-        heading_confidence_deg=math.nan if hf['heading']['headingConfidence'] >= 126
-        else hf['heading']['headingConfidence'] / 10,
-        speed_mps=from_etsi(hf['speed']['speedValue'], 100, 16383),
-        speed_confidence_mps=math.nan if hf['speed']['speedConfidence'] >= 126
-        else hf['speed']['speedConfidence'] / 100,
-        drive_direction=hf['driveDirection'],
-        vehicle_length_m=from_etsi(hf['vehicleLength']['vehicleLengthValue'], 10, 1023),
-        vehicle_width_m=from_etsi(hf['vehicleWidth'], 10, 62),
-        longitudinal_acceleration_mps2=from_etsi(
-            hf['longitudinalAcceleration']['longitudinalAccelerationValue'], 10, 161),
-        vehicle_role=role,
-        protocol_version=v['header']['protocolVersion'],
-    )
+    return _si(v['header']['stationID'], params['basicContainer']['stationType'],
+               v['cam']['generationDeltaTime'], ref['latitude'], ref['longitude'],
+               ref['altitude']['altitudeValue'], ref['positionConfidenceEllipse']['semiMajorConfidence'],
+               hf['heading']['headingValue'], hf['heading']['headingConfidence'],
+               hf['speed']['speedValue'], hf['speed']['speedConfidence'], hf['driveDirection'],
+               hf['vehicleLength']['vehicleLengthValue'], hf['vehicleWidth'],
+               hf['longitudinalAcceleration']['longitudinalAccelerationValue'], role,
+               v['header']['protocolVersion'])

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import random
 
 import pytest
 
 from rcas_common.paths import shared_data_dir
-from rcas_v2x_bridge.cam_codec import CamFields, CodecError, decode_cam, encode_cam
+from rcas_v2x_bridge.cam_codec import (_CAM, _FIXED, CamFields, CodecError, _decode_any, _read_common, decode_cam,
+                                       encode_cam, uper_encode)
 
 VECTORS = shared_data_dir() / 'v2x-captures' / 'uper_hex_vectors.txt'
 
@@ -86,3 +89,120 @@ def test_malformed_and_other_versions_are_rejected():
         decode_cam(good[:10])
     with pytest.raises(CodecError, match='needs a position'):
         encode_cam(tram_cam(latitude_deg=math.nan))
+
+
+# -- the direct reader of common CAMs against pycrate, field by field -----------------
+
+def _random_cam(rng: random.Random) -> dict:
+    """A pycrate value of a CAM with random fields, optional parts present at random."""
+    def pick(low: int, high: int) -> int:
+        return rng.choice((low, high, rng.randint(low, high)))
+    hf = {
+        'heading': {'headingValue': pick(0, 3601), 'headingConfidence': pick(1, 127)},
+        'speed': {'speedValue': pick(0, 16383), 'speedConfidence': pick(1, 127)},
+        'driveDirection': rng.choice(('forward', 'backward', 'unavailable')),
+        'vehicleLength': {'vehicleLengthValue': pick(1, 1023),
+                          'vehicleLengthConfidenceIndication': rng.choice(('noTrailerPresent', 'unavailable'))},
+        'vehicleWidth': pick(1, 62),
+        'longitudinalAcceleration': {'longitudinalAccelerationValue': pick(-160, 161),
+                                     'longitudinalAccelerationConfidence': pick(0, 102)},
+        'curvature': {'curvatureValue': pick(-1023, 1023), 'curvatureConfidence': 'unavailable'},
+        'curvatureCalculationMode': rng.choice(('yawRateUsed', 'yawRateNotUsed', 'unavailable')),
+        'yawRate': {'yawRateValue': pick(-32766, 32767), 'yawRateConfidence': 'unavailable'},
+    }
+    optional = {
+        'accelerationControl': (rng.randint(0, 127), 7),
+        'lanePosition': pick(-1, 14),
+        'steeringWheelAngle': {'steeringWheelAngleValue': pick(-511, 512), 'steeringWheelAngleConfidence': pick(1, 127)},
+        'lateralAcceleration': {'lateralAccelerationValue': pick(-160, 161), 'lateralAccelerationConfidence': pick(0, 102)},
+        'verticalAcceleration': {'verticalAccelerationValue': pick(-160, 161), 'verticalAccelerationConfidence': pick(0, 102)},
+        'performanceClass': pick(0, 7),
+        'cenDsrcTollingZone': {'protectedZoneLatitude': pick(-900000000, 900000001),
+                               'protectedZoneLongitude': pick(-1800000000, 1800000001),
+                               **({'cenDsrcTollingZoneID': pick(0, 134217727)} if rng.random() < 0.5 else {})},
+    }
+    hf.update({k: v for k, v in optional.items() if rng.random() < 0.3})
+    params = {
+        'basicContainer': {'stationType': pick(0, 255), 'referencePosition': {
+            'latitude': pick(-900000000, 900000001), 'longitude': pick(-1800000000, 1800000001),
+            'positionConfidenceEllipse': {'semiMajorConfidence': pick(0, 4095), 'semiMinorConfidence': pick(0, 4095),
+                                          'semiMajorOrientation': pick(0, 3601)},
+            'altitude': {'altitudeValue': pick(-100000, 800001), 'altitudeConfidence': 'unavailable'}}},
+        'highFrequencyContainer': ('basicVehicleContainerHighFrequency', hf),
+    }
+    if rng.random() < 0.5:
+        points = [{'pathPosition': {'deltaLatitude': pick(-131071, 131072), 'deltaLongitude': pick(-131071, 131072),
+                                    'deltaAltitude': pick(-12700, 12800)},
+                   **({'pathDeltaTime': pick(1, 65535)} if rng.random() < 0.7 else {})}
+                  for _ in range(rng.choice((0, 1, rng.randint(0, 40))))]
+        params['lowFrequencyContainer'] = ('basicVehicleContainerLowFrequency', {
+            'vehicleRole': rng.choice(('default', 'publicTransport', 'emergency', 'reserved3')),
+            'exteriorLights': (rng.randint(0, 255), 8), 'pathHistory': points})
+    if rng.random() < 0.1:      # not the common shape: pycrate reads it
+        params['specialVehicleContainer'] = ('publicTransportContainer', {'embarkationStatus': True})
+    return {'header': {'protocolVersion': 2, 'messageID': 2, 'stationID': pick(0, 4294967295)},
+            'cam': {'generationDeltaTime': pick(0, 65535), 'camParameters': params}}
+
+
+def _same(a: CamFields, b: CamFields) -> bool:
+    return all(x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+               for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)))
+
+
+def test_the_direct_reader_gives_pycrates_fields_for_every_shape_it_reads():
+    rng = random.Random(15)
+    read = special = 0
+    for _ in range(400):
+        value = _random_cam(rng)
+        data = uper_encode(_CAM, value, 'CAM')
+        fast = _read_common(data)
+        if 'specialVehicleContainer' in value['cam']['camParameters']:
+            assert fast is None
+            special += 1
+            continue
+        assert fast is not None, value
+        assert _same(fast, _decode_any(data)), value
+        read += 1
+    assert read > 300 and special > 10
+
+
+def _agrees_with_pycrate(data: bytes) -> bool:
+    """Whether decode_cam reads what pycrate reads, or rejects it too (True: pycrate rejected)."""
+    try:
+        slow = _decode_any(data)
+    except CodecError:
+        with pytest.raises(CodecError):
+            decode_cam.__wrapped__(data)
+        return True
+    assert _same(decode_cam.__wrapped__(data), slow), data.hex()
+    return False
+
+
+def test_the_direct_reader_reads_no_packet_pycrate_rejects():
+    """Bit flips and truncations of valid CAMs, and each field of the fixed part at its
+    largest raw value: decode_cam rejects what pycrate rejects and reads what it reads."""
+    rng = random.Random(16)
+    rejected = 0
+    for _ in range(300):
+        data = bytearray(uper_encode(_CAM, _random_cam(rng), 'CAM'))
+        for _ in range(rng.randint(1, 3)):
+            data[rng.randrange(2, len(data))] ^= 1 << rng.randrange(8)
+        if rng.random() < 0.3:
+            data = data[:rng.randrange(6, len(data))]
+        rejected += _agrees_with_pycrate(bytes(data))
+    assert 30 < rejected < 250
+    data = encode_cam(tram_cam(vehicle_role=None))
+    whole, bits, at = int.from_bytes(data, 'big'), 8 * len(data), 0
+    rejected = 0
+    for width in _FIXED:
+        at += width
+        rejected += _agrees_with_pycrate((whole | ((1 << width) - 1) << (bits - at)).to_bytes(len(data), 'big'))
+    assert rejected >= 19        # the 17 fields whose width allows more than their range, and the header's two
+
+
+@pytest.mark.skipif(not VECTORS.exists(), reason=f'the V2X captures are not at {VECTORS}')
+def test_third_party_cams_are_read_directly():
+    for name, data in vectors().items():
+        fast = _read_common(data)
+        assert fast is not None, name
+        assert _same(fast, _decode_any(data)), name
