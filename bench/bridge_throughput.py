@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import multiprocessing
 import os
 import socket
 import statistics
@@ -73,12 +74,26 @@ def bridge_process(port: int, security: str, screen: bool) -> subprocess.Popen:
 SIGNERS: dict[int, Signer] = {}
 
 
-def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams: int,
-            seconds: float, signed: bool, warm_up: bool = False) -> tuple[int, int, float, float]:
-    """Send CAMs of ``trams`` stations at 10 Hz for ``seconds``; (sent, received, CPU %, send lag)."""
+def send_plan(plan: list[tuple[float, bytes]], port: int, report) -> None:
+    """Send each packet at its monotonic due time (a child process); report (sent, worst lag)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton('127.0.0.1'))
     sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+    sent, worst_lag = 0, 0.0
+    for due, data in plan:
+        left = due - time.monotonic()
+        if left > 0:
+            time.sleep(left)
+        worst_lag = max(worst_lag, time.monotonic() - due)
+        sock.sendto(data, (DEFAULT_GROUP, port))
+        sent += 1
+    sock.close()
+    report.send((sent, worst_lag))
+
+
+def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams: int,
+            seconds: float, signed: bool, warm_up: bool = False) -> tuple[int, int, float, float]:
+    """Send CAMs of ``trams`` stations at 10 Hz for ``seconds``; (sent, received, CPU %, send lag)."""
     got.clear()
     # every packet made (and signed) ahead, stamped with the time it is due: time 50 of
     # them first to know how far ahead on this machine now (its load varies)
@@ -103,22 +118,22 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
             if warm_up:           # on the track: published whatever the screen
                 fields = dataclasses.replace(fields, latitude_deg=CENTRE[0], longitude_deg=CENTRE[1])
             plan.append((start_mono + offset, cam_packet(fields, t, signer)))
-    sent, worst_lag = 0, 0.0
-    cpu0, wall0 = cpu_s(proc.pid), time.monotonic()
-    for due, data in plan:
-        # the bench's own node is served only when there is time to spare: at 3 000/s a
-        # spin per packet made the sender fall seconds behind
-        while (left := due - time.monotonic()) > 0:
-            if left > 0.001:
-                rclpy.spin_once(node, timeout_sec=min(left - 0.0005, 0.002))
-        worst_lag = max(worst_lag, time.monotonic() - due)
-        sock.sendto(data, (DEFAULT_GROUP, port))
-        sent += 1
+    # a child process sends on schedule while this one serves its node (counting what the
+    # bridge publishes): in one process the sender fell up to 1 s behind at 3 000/s
+    results, report = multiprocessing.Pipe(duplex=False)
+    sender = multiprocessing.get_context('fork').Process(target=send_plan, args=(plan, port, report))
+    sender.start()
+    while time.monotonic() < plan[0][0]:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    cpu0, wall0 = cpu_s(proc.pid), time.monotonic()      # the bridge's CPU over the schedule
+    while sender.is_alive():
+        rclpy.spin_once(node, timeout_sec=0.01)
     cpu1, wall1 = cpu_s(proc.pid), time.monotonic()
+    sent, worst_lag = results.recv()
+    sender.join()
     deadline = time.monotonic() + 2.0
     while len(got) < sent and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.01)
-    sock.close()
     return sent, len(got), 100.0 * (cpu1 - cpu0) / (wall1 - wall0), worst_lag
 
 
