@@ -96,10 +96,9 @@ def main() -> None:
                    'rcas_collision.node', 'rcas_collision.alert_node', 'rcas_bringup.recorder'):
         importlib.import_module(module)
         step(rows, f'import {module}')
-    import scipy.spatial  # noqa: F401  (the map's index; its import is not the map)
     import pyproj
     pyproj.CRS.from_epsg(32634)
-    step(rows, 'scipy.spatial, the pyproj database')
+    step(rows, 'the pyproj database')
     if a.trace:
         tracemalloc.start()
     from rcas_common.track_map import load_map
@@ -119,6 +118,8 @@ def main() -> None:
             ex.spin_once(timeout_sec=0.1)
         step(rows, '5 s running')
         snap = tracemalloc.take_snapshot() if a.trace else None
+        # the graph's own imports: scipy is not among them (the map's index is numpy)
+        print(f"scipy imported by the graph: {'yes' if 'scipy' in sys.modules else 'no'}")
     if snap is not None:
         print('\n| Python allocations since the imports, by package | MiB |\n|---|---|')
         for name, mib in by_package(snap):

@@ -238,6 +238,75 @@ def _corridor(lat: np.ndarray, lon: np.ndarray, width_m: float, cell_m: float, s
                     np.packbits(marks.ravel(), bitorder='little').tobytes())
 
 
+class PointGrid:
+    """Points hashed into square cells: those within a radius of a position, the distance
+    to the nearest, the pairs closer than a distance.
+
+    What the map asks of a k-d tree, in numpy and a dict: importing scipy.spatial for
+    its k-d tree took 35 MiB of every node's memory (bench/memory.py). A query looks at
+    the cells the radius touches: a dict look-up each for a few, one pass over the
+    occupied cells for many.
+    """
+
+    def __init__(self, points: np.ndarray, cell_m: float = 25.0) -> None:
+        self.data = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not len(self.data):
+            raise TrackMapError('a point grid needs at least one point')
+        self.mins, self.maxes = self.data.min(axis=0), self.data.max(axis=0)
+        self.cell_m = cell_m
+        cells = np.floor((self.data - self.mins) / cell_m).astype(np.int64)
+        self._cols = int(cells[:, 1].max()) + 1
+        key = cells[:, 0] * self._cols + cells[:, 1]
+        self._order = np.argsort(key, kind='stable')
+        keys, first, count = np.unique(key[self._order], return_index=True, return_counts=True)
+        self._cell_i, self._cell_j = keys // self._cols, keys % self._cols
+        self._first, self._end = first, first + count
+        self._span = {int(k): (int(a), int(b)) for k, a, b in zip(keys, first, first + count)}
+
+    def _candidates(self, x: float, y: float, r: float) -> np.ndarray:
+        c = self.cell_m
+        i0, i1 = max(int(math.floor((x - r - self.mins[0]) / c)), 0), int(math.floor((x + r - self.mins[0]) / c))
+        j0 = max(int(math.floor((y - r - self.mins[1]) / c)), 0)
+        j1 = min(int(math.floor((y + r - self.mins[1]) / c)), self._cols - 1)
+        if i1 < i0 or j1 < j0:
+            return np.zeros(0, dtype=np.int64)
+        if (i1 - i0 + 1) * (j1 - j0 + 1) <= 64:
+            spans = [got for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)
+                     if (got := self._span.get(i * self._cols + j)) is not None]
+        else:
+            sel = np.flatnonzero((self._cell_i >= i0) & (self._cell_i <= i1)
+                                 & (self._cell_j >= j0) & (self._cell_j <= j1))
+            spans = list(zip(self._first[sel].tolist(), self._end[sel].tolist()))
+        if not spans:
+            return np.zeros(0, dtype=np.int64)
+        return np.concatenate([self._order[a:b] for a, b in spans])
+
+    def within(self, x: float, y: float, r: float) -> np.ndarray:
+        """Indices of the points at most ``r`` from (x, y), in no particular order."""
+        idx = self._candidates(x, y, r)
+        d = self.data[idx] - (x, y)
+        return idx[np.einsum('ij,ij->i', d, d) <= r * r]
+
+    def nearest_distance(self, x: float, y: float) -> float:
+        """Distance from (x, y) to the nearest point."""
+        # the nearest point is no farther than the farthest corner of the nearest cell, and
+        # lies in a cell whose nearest corner is no farther than that
+        half = 0.5 * self.cell_m
+        cx = self.mins[0] + (self._cell_i + 0.5) * self.cell_m - x
+        cy = self.mins[1] + (self._cell_j + 0.5) * self.cell_m - y
+        gx, gy = np.maximum(np.abs(cx) - half, 0.0), np.maximum(np.abs(cy) - half, 0.0)
+        low = gx * gx + gy * gy
+        high = float(((np.abs(cx) + half) ** 2 + (np.abs(cy) + half) ** 2).min())
+        sel = np.flatnonzero(low <= high)
+        idx = np.concatenate([self._order[a:b] for a, b in zip(self._first[sel].tolist(), self._end[sel].tolist())])
+        d = self.data[idx] - (x, y)
+        return math.sqrt(float(np.einsum('ij,ij->i', d, d).min()))
+
+    def pairs_within(self, r: float) -> list[tuple[int, int]]:
+        """Every pair (i, j), i < j, of points at most ``r`` apart."""
+        return [(i, int(j)) for i, (x, y) in enumerate(self.data) for j in self.within(x, y, r) if j > i]
+
+
 class TrackMap:
     """Tracks in a metric CRS with projection queries.
 
@@ -302,8 +371,6 @@ class TrackMap:
             blocked_ends=blocked, split_ways=splits, id_key=id_key, connections=len(connections))
 
     def _build_segments(self) -> None:
-        from scipy.spatial import cKDTree
-
         starts, ends, s0, owner = [], [], [], []
         for k, tid in enumerate(self._ids):
             t = self.tracks[tid]
@@ -324,7 +391,7 @@ class TrackMap:
         seg_of = np.repeat(np.arange(len(seg_len)), n + 1)
         frac = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
         pts = self._a[seg_of] + frac[:, None] * self._d[seg_of]
-        self._index = cKDTree(pts)
+        self._index = PointGrid(pts)
         self._index_seg = seg_of
         self._index_spacing = 2.5  # max distance from any track point to an index point
 
@@ -465,8 +532,7 @@ class TrackMap:
 
     def distance_to_nearest(self, x: float, y: float) -> float:
         """Distance to the nearest track, within the index spacing (2.5 m) and fast."""
-        d, _ = self._index.query((x, y))
-        return float(d)
+        return self._index.nearest_distance(x, y)
 
     def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
         """The nearest point of every track within radius_m, nearest first."""
@@ -505,8 +571,8 @@ class TrackMap:
         return self._project(x, y, np.arange(first + i0, first + max(i1, i0 + 1)))
 
     def _segments_near(self, x: float, y: float, radius: float) -> np.ndarray:
-        hits = self._index.query_ball_point((x, y), radius)
-        return np.unique(self._index_seg[hits]) if hits else np.zeros(0, dtype=int)
+        hits = self._index.within(x, y, radius)
+        return np.unique(self._index_seg[hits]) if len(hits) else np.zeros(0, dtype=int)
 
     def _foot(self, x: float, y: float, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per segment: the foot's fraction along it, squared distance, side (cross product)."""
@@ -788,8 +854,6 @@ def _sub_track(t: Track, tid: str, s_lo: float, s_hi: float) -> Track:
 
 def _split_at_t_junctions(tracks: dict[str, Track], tol: float) -> tuple[dict[str, Track], int]:
     """Split every way inside which another way's end lies (an unsplit OSM way)."""
-    from scipy.spatial import cKDTree
-
     ids = list(tracks)
     seg_a = np.concatenate([tracks[i].xy[:-1] for i in ids])
     seg_d = np.concatenate([np.diff(tracks[i].xy, axis=0) for i in ids])
@@ -799,13 +863,13 @@ def _split_at_t_junctions(tracks: dict[str, Track], tol: float) -> tuple[dict[st
     n = np.maximum(np.ceil(seg_len / 5.0).astype(int), 1)
     seg_of = np.repeat(np.arange(len(seg_len)), n + 1)
     frac = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
-    tree = cKDTree(seg_a[seg_of] + frac[:, None] * seg_d[seg_of])
+    grid = PointGrid(seg_a[seg_of] + frac[:, None] * seg_d[seg_of])
     cuts: dict[str, list[float]] = {}
     for k, tid in enumerate(ids):
         t = tracks[tid]
         for end in (t.xy[0], t.xy[-1]):
-            hits = tree.query_ball_point(end, tol + 2.5)
-            segs = np.unique(seg_of[hits]) if hits else np.zeros(0, dtype=int)
+            hits = grid.within(float(end[0]), float(end[1]), tol + 2.5)
+            segs = np.unique(seg_of[hits]) if len(hits) else np.zeros(0, dtype=int)
             segs = segs[seg_owner[segs] != k]
             for j in segs:
                 rel = end - seg_a[j]
@@ -829,8 +893,6 @@ def _split_at_t_junctions(tracks: dict[str, Track], tol: float) -> tuple[dict[st
 
 def _cluster_ends(tracks: dict[str, Track], tol: float) -> tuple[list[list[End]], dict[End, int]]:
     """Group track ends lying within tol of each other into nodes."""
-    from scipy.spatial import cKDTree
-
     ends = [End(tid, w) for tid in tracks for w in (0, 1)]
     pts = np.array([tracks[e.track_id].xy[0 if e.which == 0 else -1] for e in ends])
     parent = list(range(len(ends)))
@@ -841,7 +903,7 @@ def _cluster_ends(tracks: dict[str, Track], tol: float) -> tuple[list[list[End]]
             i = parent[i]
         return i
 
-    for i, j in cKDTree(pts).query_pairs(tol):
+    for i, j in PointGrid(pts, max(tol, 1.0)).pairs_within(tol):
         parent[root(i)] = root(j)
     groups: dict[int, list[End]] = {}
     for i, e in enumerate(ends):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from rcas_common.track_map import Leg, TrackMap, TrackMapError, default_map_path, heading_difference_deg
+from rcas_common.track_map import Leg, PointGrid, TrackMap, TrackMapError, default_map_path, heading_difference_deg
 
 
 def line(coords, fid='t1'):
@@ -337,3 +337,32 @@ def test_the_corridor_of_the_ostrava_network():
     inside, near = _corridor_check(m, 100.0, 3000, seed=2)
     assert near > 500 and inside < 1.6 * near
     assert len(m.corridor(100.0).cells) < 100_000 and len(m.corridor(15.0, 10.0).cells) < 500_000
+
+
+def test_point_grid_answers_as_a_search_over_every_point():
+    """The map's spatial index against brute force: points within a radius (cell corners,
+    radii from below a cell to many cells), the nearest point from near and far, pairs."""
+    rng = np.random.default_rng(7)
+    # clustered points along a few lines (as track points) and some strays
+    t = rng.uniform(0.0, 1.0, 3000)
+    pts = np.concatenate([np.column_stack([t * 2000.0, 300.0 + 50.0 * np.sin(t * 9.0)]),
+                          np.column_stack([500.0 + 10.0 * t, t * 1500.0]),
+                          rng.uniform(-100.0, 2100.0, (200, 2))])
+    grid = PointGrid(pts, 25.0)
+    queries = np.concatenate([rng.uniform(-3000.0, 5000.0, (300, 2)), pts[::37] + rng.normal(0, 5, (len(pts[::37]), 2)),
+                              [[0.0, 0.0], [25.0, 25.0], grid.mins, grid.maxes]])
+    within_counts = []
+    for x, y in queries:
+        d = np.hypot(pts[:, 0] - x, pts[:, 1] - y)
+        assert grid.nearest_distance(x, y) == pytest.approx(d.min(), abs=1e-9)
+        for r in (0.5, 12.0, 60.0, 400.0):
+            got = np.sort(grid.within(x, y, r))
+            assert got.tolist() == np.flatnonzero(d <= r).tolist()
+            within_counts.append(len(got))
+    assert max(within_counts) > 500 and min(within_counts) == 0      # the look-ups and the pass both ran
+    few = pts[::20]
+    brute = {(i, j) for i in range(len(few)) for j in range(i + 1, len(few))
+             if math.hypot(*(few[i] - few[j])) <= 30.0}
+    assert set(grid_pairs := PointGrid(few, 30.0).pairs_within(30.0)) == brute and len(grid_pairs) == len(brute) > 50
+    with pytest.raises(TrackMapError):
+        PointGrid(np.zeros((0, 2)))
