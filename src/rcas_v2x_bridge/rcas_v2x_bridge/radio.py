@@ -82,6 +82,13 @@ class Medium:
         self._tap(gn, self.source_mid)
         return True
 
+    # After a burst is read the reader pauses this long, so one wake-up (and one hand-over
+    # of the interpreter lock to and from the executor's thread) serves the datagrams of
+    # a few ms: at 1 000 CAMs/s a wake-up per datagram cost the bridge about as much as
+    # the rest of its work on a screened CAM (bench/bridge_throughput.py). The executor
+    # takes packets every 20 ms; the kernel queue holds the burst meanwhile.
+    batch_s = 0.005
+
     def start(self, on_packet: OnPacket) -> None:
         """Start the reader thread; ``on_packet`` runs in it."""
         def loop() -> None:
@@ -90,18 +97,22 @@ class Medium:
                 ready, _, _ = select.select([sock], [], [], 0.2)
                 if not ready:
                     continue
-                try:
-                    got = self._read()
-                except OSError:
-                    if self._stop.is_set():
-                        return
-                    continue
-                if got is None:
-                    continue
-                gn, mid = got
-                self.received += 1
-                self._tap(gn, mid if mid is not None else 0)
-                on_packet(gn, time.time())
+                while True:                   # every datagram waiting (the socket does not block)
+                    try:
+                        got = self._read()
+                    except BlockingIOError:
+                        break
+                    except OSError:
+                        if self._stop.is_set():
+                            return
+                        break
+                    if got is None:
+                        continue
+                    gn, mid = got
+                    self.received += 1
+                    self._tap(gn, mid if mid is not None else 0)
+                    on_packet(gn, time.time())
+                self._stop.wait(self.batch_s)
 
         self._thread = threading.Thread(target=loop, name=f'rcas-{self.name}', daemon=True)
         self._thread.start()
