@@ -386,7 +386,7 @@ def peek(data: bytes) -> Peek:
 @dataclass
 class Screen:
     """Which CAMs can matter, judged from the GN header alone, before any decoding or
-    signature check (about 1 ms a CAM: ECDSA, UPER, the DDS hop, the decision's map look-up).
+    signature check (about 1 ms a CAM in a busy graph: ECDSA, the DDS hop, the decision).
 
     A CAM (single-hop broadcast) whose sender is farther than ``corridor.width_m`` from
     every track of the map, or farther than ``beyond_m`` from my position, is set aside
