@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 from rcas_common.track_map import Corridor
 from rcas_v2x_bridge.cam_codec import CodecError
+from rcas_v2x_bridge.geonet import GN_VERSION
 from rcas_v2x_bridge.its import east_north_m, timestamp_its_ms, unix_s_from_timestamp_its
 from rcas_v2x_bridge.security import (
     CAM_SSP_PUBLIC_TRANSPORT,
@@ -370,8 +371,11 @@ def peek(data: bytes) -> Peek:
     """The source address, header type and source position of a GN packet in one look
     (the reader thread's work per packet). Unsecured: the long position vector after the
     common header. Secured (COER SignedData with an unsecuredData payload): the same, after
-    the wrapper's fixed prefix and the payload's length."""
+    the wrapper's fixed prefix and the payload's length. A packet of another GN version is
+    not read (its headers may differ): the full path rejects it, counted as such."""
     try:
+        if data[0] >> 4 != GN_VERSION:
+            return _NOWHERE
         off = _common_header_offset(data)
         if off is None:
             return _NOWHERE

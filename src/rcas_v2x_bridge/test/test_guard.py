@@ -316,3 +316,9 @@ def test_the_screen_sets_aside_cams_from_off_the_track_or_far_away_unread(world)
     box.put(denm_packet(denm, src, 1, 500, signer(9), T), T)
     box.put(b'\x11\x00', T)
     assert box.size == 3 and sum(box.screen.ignored.values()) == 1
+    # a CAM from another town in GN version 0: the screen does not read it; it goes on to the
+    # full path, which rejects other versions (test_wire)
+    v0 = at(5, on.latitude_deg + 5000 * north, on.longitude_deg)
+    v0 = bytes((v0[0] & 0x0F,)) + v0[1:]
+    box.put(v0, T)
+    assert box.size == 4 and sum(box.screen.ignored.values()) == 1
