@@ -113,7 +113,7 @@ def measure(node: Node, got: list[int], proc: subprocess.Popen, port: int, trams
             offset = 0.1 * k + 0.1 * i / trams       # stations spread over the 100 ms
             t = start_wall + offset
             sid = 100 + i
-            signer = SIGNERS.setdefault(sid, Signer(test_pki().ticket(sid))) if signed else None
+            signer = SIGNERS[sid] if signed else None      # made above
             fields = tram_cam(sid, t)
             if warm_up:           # on the track: published whatever the screen
                 fields = dataclasses.replace(fields, latitude_deg=CENTRE[0], longitude_deg=CENTRE[1])

@@ -146,10 +146,12 @@ def encode_cam(f: CamFields) -> bytes:
     return uper_encode(_CAM, value, 'CAM')
 
 
-_DRIVE_DIRECTIONS = ('forward', 'backward', 'unavailable')
-_VEHICLE_ROLES = ('default', 'publicTransport', 'specialTransport', 'dangerousGoods', 'roadWork',
-                  'rescue', 'emergency', 'safetyCar', 'agriculture', 'commercial', 'military',
-                  'roadOperator', 'taxi', 'reserved1', 'reserved2', 'reserved3')
+_PARAMS = _CAM._cont['cam']._cont['camParameters']._cont
+# the root enumerations' names by index, as the ASN.1 module has them
+_DRIVE_DIRECTIONS = _PARAMS['highFrequencyContainer']._cont['basicVehicleContainerHighFrequency'] \
+    ._cont['driveDirection']._cont_rev
+_VEHICLE_ROLES = _PARAMS['lowFrequencyContainer']._cont['basicVehicleContainerLowFrequency'] \
+    ._cont['vehicleRole']._cont_rev
 
 
 def _si(station_id: int, station_type: int, delta: int, lat: int, lon: int, alt: int, semi: int,
