@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import subprocess
 import sys
 import textwrap
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import NavSatFix, NavSatStatus
 
 from rcas_bringup.tram import graph_in_process
@@ -121,6 +123,15 @@ SENDER = textwrap.dedent('''
 ''') % {'real': REAL_STATION, 'flood': FLOOD_STATION}
 
 
+def cam_station_id(raw: bytes) -> int:
+    """The station_id of a serialised rcas_msgs/Cam (CDR, little endian): after the 4-byte
+    encapsulation, the header's stamp (8 bytes) and frame_id (length, bytes, padding to 4)."""
+    n = struct.unpack_from('<I', raw, 12)[0]
+    off = 16 + n
+    off += -(off - 4) % 4
+    return struct.unpack_from('<I', raw, off)[0]
+
+
 @dataclass
 class FloodRun:
     """What one tram's graph did while flooded (rates over the run less its first 2 s)."""
@@ -204,7 +215,17 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         stamp = lambda key: lambda m: got[key].append((time.time(), m))  # noqa: E731
         probe.create_subscription(TramState, f'{NS}/state', stamp('state'), ros.STATE_QOS)
         probe.create_subscription(CollisionWarning, f'{NS}/collision/warning', stamp('warning'), ros.STATE_QOS)
-        probe.create_subscription(Cam, f'{NS}/v2x/cam_received', stamp('cam'), ros.CAM_QOS)
+        heard: list[tuple[float, int]] = []      # (wall time, station) of every CAM published
+
+        def on_cam(raw: bytes) -> None:
+            # Raw: the probe reads the station id from the CDR bytes and deserialises only the
+            # real tram's CAMs, so the observer adds little to the graph's CPU it measures.
+            sid = cam_station_id(raw)
+            now = time.time()
+            heard.append((now, sid))
+            if sid == REAL_STATION:
+                got['cam'].append((now, deserialize_message(raw, Cam)))
+        probe.create_subscription(Cam, f'{NS}/v2x/cam_received', on_cam, ros.CAM_QOS, raw=True)
         probe.create_subscription(DiagnosticArray, '/diagnostics', stamp('diag'), 10)
         fixes = probe.create_publisher(NavSatFix, f'{NS}/gnss/fix', ros.SENSOR_QOS)
         probe.create_timer(0.1, lambda: got['fix'].append(_fix(probe, fixes, *my_position())))
@@ -258,7 +279,7 @@ def run(mode: str = 'one', seconds: float = 12.0, rate: int = 10_000, stations: 
         warned_about={w.other_station_id for w in inside('warning') if w.level != w.LEVEL_NONE},
         real_received=sum(1 for _, c in got['cam'] if c.station_id == REAL_STATION),
         real_delay_p50_s=pick(0.5), real_delay_p99_s=pick(0.99),
-        stations_published={c.station_id for c in inside('cam')},
+        stations_published={sid for t, sid in heard if lo <= t < hi},
         packets_read=read, rate_dropped=inbox.rate_dropped, queue_dropped=inbox.dropped,
         superseded=inbox.superseded, ignored=ignored,
         flood_reported=any('radio flood' in s.message for s in radio),

@@ -101,6 +101,7 @@ class CollisionNode(ros.GuardedNode):
         # a CAM's position inside this raster is within 47 m (outer_m) of a track, so not
         # off every track: 0.2 us against 0.25 ms for the projection; 250 kB for Ostrava
         self.on_track = self.map.corridor(15.0, 10.0)
+        self.off_track_seen: dict[int, tuple[tuple[float, float], float]] = {}
         self.config = DecisionConfig(
             reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
             caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
@@ -189,9 +190,8 @@ class CollisionNode(ros.GuardedNode):
             # what it says it is (ETSI TR 103 460 style plausibility; the bridge only sets aside
             # CAMs from beyond 100 m). Inside the on_track raster it is surely on a track.
             if (cam.latitude_deg, cam.longitude_deg) not in self.on_track:
-                x, y = self.map.to_xy(cam.latitude_deg, cam.longitude_deg)
-                off = self.map.distance_to_nearest(x, y)
-                if off > OFF_TRACK_M and self.map.covers(x, y):
+                off = self.off_track_m(cam)
+                if off > OFF_TRACK_M:
                     self.counts['misbehaviour: tram off every track'] += 1
                     self.get_logger().error(f'tram {cam.station_id} reports a position {off:.0f} m from every '
                                             'track (misbehaviour)', throttle_duration_sec=1.0)
@@ -200,6 +200,20 @@ class CollisionNode(ros.GuardedNode):
             cam.station_id, ros.to_sec(cam.header.stamp), cam.latitude_deg, cam.longitude_deg,
             cam.heading_deg, cam.speed_mps, cam.vehicle_length_m, cam.longitudinal_acceleration_mps2,
             pos_std, speed_std, verified=cam.security != Cam.SECURITY_UNVERIFIED, flag=flag)
+
+    def off_track_m(self, cam: Cam) -> float:
+        """How far the CAM's position is from every track (0 outside my map). A station that
+        has not moved since its last CAM (a tram at a stop, in a queue) is not projected again."""
+        key = (round(cam.latitude_deg, 5), round(cam.longitude_deg, 5))    # about a metre
+        seen = self.off_track_seen.get(cam.station_id)
+        if seen is not None and seen[0] == key:
+            return seen[1]
+        x, y = self.map.to_xy(cam.latitude_deg, cam.longitude_deg)
+        off = self.map.distance_to_nearest(x, y) if self.map.covers(x, y) else 0.0
+        if len(self.off_track_seen) >= 4096:
+            self.off_track_seen.clear()
+        self.off_track_seen[cam.station_id] = (key, off)
+        return off
 
     def on_denm(self, d: Denm) -> None:
         if (d.cause_code, d.sub_cause_code) not in BRAKING_DENM_CAUSES:

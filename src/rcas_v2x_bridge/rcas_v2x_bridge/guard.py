@@ -387,6 +387,15 @@ def peek(data: bytes) -> Peek:
         return _NOWHERE
 
 
+def reach_m(own_speed_mps: float, max_speed_mps: float, horizon_s: float, braking_mps2: float) -> float:
+    """How far away a station can be and still come within warning distance of me in the
+    next ``horizon_s``: both close in at most at my speed and a tram's top speed for that
+    long (the reaction time, the caution margin and the gap to its next CAM), then both stop
+    at ``braking_mps2``. Beyond it, its CAMs cannot change a decision before the next one."""
+    v, top = abs(own_speed_mps), max_speed_mps
+    return (v + top) * horizon_s + (v * v + top * top) / (2.0 * braking_mps2)
+
+
 @dataclass
 class Screen:
     """Which CAMs can matter, judged from the GN header alone, before any decoding or
@@ -394,24 +403,43 @@ class Screen:
 
     A CAM (single-hop broadcast) whose sender is farther than ``corridor.width_m`` from
     every track of the map, or farther than ``beyond_m`` from my position, is set aside
-    unread and counted in ``ignored`` per reason. The GN source position is the sender's
-    own (the CAM's reference position comes from the same receiver); it is not verified,
-    but a forged one can only make a packet be dropped, which a forger could have done by
-    not sending. DENMs and packets whose headers cannot be read always take the full path.
+    unread and counted in ``ignored`` per reason. A sender farther than ``reach_m`` (set
+    from my speed: :func:`reach_m`) is *thinned*: one CAM per ``thin_interval_s`` goes on,
+    the others are set aside, so a far tram costs what a tram sending CAMs at 1 Hz costs
+    (which ETSI allows, and which the decision must handle anyway); once within reach every
+    CAM goes on. The GN source position is the sender's own (the CAM's reference position
+    comes from the same receiver); it is not verified, but a forged one can only make a
+    packet be dropped or thinned, which a forger could have done by not sending; a station
+    within reach is never thinned, whatever a forger claims from afar in its name. DENMs
+    and packets whose headers cannot be read always take the full path.
     """
 
     beyond_m: float = math.inf
     corridor: Corridor | None = None
+    thin_interval_s: float = 0.0          # 0: no thinning
+    reach_m: float = math.inf             # full rate within; inf while my position is unknown
     ignored: Counter = field(default_factory=Counter)
+    last_admitted: dict = field(default_factory=dict)   # GN source -> time of its last CAM let on (thinned)
 
-    def admits(self, seen: Peek, own_position: tuple[float, float] | None) -> bool:
-        """Whether the packet goes on; if not, its reason is counted."""
+    def admits(self, seen: Peek, own_position: tuple[float, float] | None, now_s: float | None = None) -> bool:
+        """Whether the packet goes on; if not, its reason is counted (``now_s``: the
+        arrival time, for thinning)."""
         if seen.header_type != 0x50 or seen.position is None:
             return True
+        d = distance_m(*own_position, *seen.position) if own_position is not None else None
         if self.corridor is not None and seen.position not in self.corridor:
             why = f'farther than {self.corridor.width_m:.0f} m from every track'
-        elif own_position is not None and distance_m(*own_position, *seen.position) > self.beyond_m:
+        elif d is not None and d > self.beyond_m:
             why = f'farther than {self.beyond_m:.0f} m from me'
+        elif d is not None and d > self.reach_m and self.thin_interval_s > 0.0 and now_s is not None:
+            last = self.last_admitted.get(seen.mid)
+            if last is not None and 0.0 <= now_s - last < self.thin_interval_s:
+                why = f'beyond reach, thinned to one CAM per {self.thin_interval_s:g} s'
+            else:
+                if len(self.last_admitted) >= 4096:
+                    self.last_admitted.clear()      # a flood of spoofed addresses: start again
+                self.last_admitted[seen.mid] = now_s
+                return True
         else:
             return True
         self.ignored[why] += 1
@@ -464,7 +492,7 @@ class FairInbox:
 
     def put(self, data: bytes, wall_s: float) -> None:
         seen = peek(data)
-        if not self.screen.admits(seen, self.own_position):
+        if not self.screen.admits(seen, self.own_position, wall_s):
             return
         source = seen.mid
         # CAMs (single-hop) and DENMs (geo-broadcast) queue apart: a CAM never supersedes a DENM

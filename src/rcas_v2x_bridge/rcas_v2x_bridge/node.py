@@ -58,6 +58,7 @@ from rcas_v2x_bridge.guard import (
     Rejection,
     Screen,
     peek,
+    reach_m,
     source_key,
 )
 from rcas_v2x_bridge.link import PcapWriter
@@ -136,6 +137,14 @@ class V2xBridgeNode(ros.GuardedNode):
             'ignore_beyond_m': (1500.0, ros.float_param(
                 'CAMs sent from farther than this from my own position are set aside unread '
                 '(0: none)', 0.0, 100000.0)),
+            'thin_interval_s': (1.0, ros.float_param(
+                'CAMs of a station beyond reach: one per this interval goes on, the others are set aside '
+                'unread (0: every CAM)', 0.0, 10.0)),
+            'reach_horizon_s': (4.0, ros.float_param(
+                'Reach: how long both trams may close in at full speed (reaction time, caution margin, '
+                'the gap to the next CAM) ...', 0.5, 60.0)),
+            'reach_braking_mps2': (1.0, ros.float_param('... before both stop at this deceleration', 0.1, 5.0)),
+            'max_tram_speed_mps': (80.0 / 3.6, ros.float_param("Reach: the other tram's top speed", 1.0, 50.0)),
         })
         if p['radio'] not in MEDIA:
             raise ros.ConfigError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
@@ -169,7 +178,8 @@ class V2xBridgeNode(ros.GuardedNode):
         corridor = None
         if p['ignore_off_track_m'] > 0:
             corridor = load_map(p['map_file'] or default_map_path()).corridor(p['ignore_off_track_m'])
-        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor)
+        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor, p['thin_interval_s'])
+        self.reach = (p['max_tram_speed_mps'], p['reach_horizon_s'], p['reach_braking_mps2'])
         self.own_position: tuple[float, float] | None = None
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
         self.inbox_dropped_before = 0
@@ -250,6 +260,11 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_state(self, state: TramState) -> None:
         self.latest = state
+        if state.valid and math.isfinite(state.speed_mps):
+            # stations beyond what my speed and theirs can close before their next CAM are thinned
+            self.screen.reach_m = reach_m(state.speed_mps, *self.reach)
+        else:
+            self.screen.reach_m = math.inf
         if state.valid:
             self.own_position = (state.latitude_deg, state.longitude_deg)
             if self.medium is not None:
@@ -318,7 +333,7 @@ class V2xBridgeNode(ros.GuardedNode):
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.dds_frames_received += 1
         data = bytes(frame.data)
-        if self.screen.admits(peek(data), self.own_position):
+        if self.screen.admits(peek(data), self.own_position, self.now_s()):
             self.on_packet(data)
 
     def on_medium_packet(self, data: bytes, wall_s: float) -> None:

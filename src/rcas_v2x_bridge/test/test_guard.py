@@ -10,7 +10,7 @@ from rcas_v2x_bridge import pki
 from rcas_v2x_bridge.cam_codec import CamFields
 from rcas_v2x_bridge.denm_codec import DenmFields
 from rcas_v2x_bridge.geonet import gn_mid
-from rcas_v2x_bridge.guard import FairInbox, GuardConfig, RadioGuard, Screen, gn_time_s, source_key
+from rcas_v2x_bridge.guard import FairInbox, GuardConfig, RadioGuard, Screen, gn_time_s, reach_m, source_key
 from rcas_v2x_bridge.its import generation_delta_time, timestamp_its_ms
 from rcas_v2x_bridge.security import Signer, Verifier
 from rcas_v2x_bridge.station import cam_packet, denm_packet, source_vector
@@ -322,3 +322,38 @@ def test_the_screen_sets_aside_cams_from_off_the_track_or_far_away_unread(world)
     v0 = bytes((v0[0] & 0x0F,)) + v0[1:]
     box.put(v0, T)
     assert box.size == 4 and sum(box.screen.ignored.values()) == 1
+
+
+def test_stations_beyond_reach_are_thinned_to_one_cam_a_second(world):
+    _, signer = world
+    # standing: a tram at 80 km/h closing in for 4 s, then both stopping at 1 m/s^2
+    assert reach_m(0.0, 80 / 3.6, 4.0, 1.0) == pytest.approx(88.9 + 246.9, abs=0.1)
+    assert reach_m(-10.0, 80 / 3.6, 4.0, 1.0) == reach_m(10.0, 80 / 3.6, 4.0, 1.0) == pytest.approx(
+        (10 + 80 / 3.6) * 4 + (100 + (80 / 3.6) ** 2) / 2)
+    me = (49.82, 18.2)
+    north = 1.0 / 111_195.0
+    box = FairInbox(screen=Screen(thin_interval_s=1.0, reach_m=335.0), own_position=me)
+
+    def at(station: int, metres_north: float, t: float) -> bytes:
+        return cam_packet(dataclasses.replace(cam(station, t), latitude_deg=me[0] + metres_north * north,
+                                              longitude_deg=me[1]), t, signer(station))
+    for k in range(25):                        # 2.5 s of CAMs at 10 Hz from each
+        t = T + 0.1 * k
+        box.put(at(1, 200.0, t), t)            # within reach: every CAM
+        box.put(at(2, 600.0, t), t)            # beyond: t = 0, 1.0, 2.0 s
+    taken = []
+    while (got := box.take()) is not None:
+        taken.append(got)
+    ignored = box.screen.ignored['beyond reach, thinned to one CAM per 1 s']
+    assert ignored == 22 and box.superseded + len(taken) + box.dropped == 25 + 3
+    # once my speed is unknown (reach infinite) nothing is thinned; a DENM never is
+    box.screen.reach_m = float('inf')
+    box.put(at(2, 600.0, T + 2.55), T + 2.55)
+    assert box.screen.ignored['beyond reach, thinned to one CAM per 1 s'] == 22 and box.size == 1
+    box.screen.reach_m = 335.0
+    src = source_vector(2, 11, T, me[0] + 600 * north, me[1], 0.0, 0.0)
+    denm = DenmFields(2, 2, 3, timestamp_its_ms(T), timestamp_its_ms(T), me[0], me[1], 11,
+                      validity_duration_s=2.0, transmission_interval_s=0.5, cause_code=97, sub_cause_code=1)
+    for k in range(3):
+        box.put(denm_packet(denm, src, 1 + k, 500, signer(2), T + 2.6 + 0.01 * k), T + 2.6 + 0.01 * k)
+    assert box.screen.ignored['beyond reach, thinned to one CAM per 1 s'] == 22
