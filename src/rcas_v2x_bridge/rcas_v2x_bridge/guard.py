@@ -518,7 +518,11 @@ class FairInbox:
                 q.popleft()
                 self.dropped += 1
                 self.size -= 1
-            q.append((wall_s, data, seen.position))
+            # how far the source is, from my position when it came (a packet waits some ms)
+            here = self.own_position
+            d = (distance_m(here[0], here[1], *seen.position) if here is not None and seen.position is not None
+                 else self.unknown_distance_m)
+            q.append((wall_s, data, d))
             self.size += 1
 
     def take(self, now_wall_s: float | None = None) -> tuple[float, bytes] | None:
@@ -536,17 +540,15 @@ class FairInbox:
             if self.own_position is None or now_wall_s is None:
                 key = next(iter(self.queues))
             else:
-                lat0, lon0 = self.own_position
                 best = math.inf
                 key = None
                 for k, q in self.queues.items():
-                    wall, _data, pos = q[0]
-                    d = (distance_m(lat0, lon0, pos[0], pos[1]) if pos is not None else self.unknown_distance_m)
+                    wall, _data, d = q[0]
                     score = d - self.age_priority_m_per_s * min(now_wall_s - wall, self.max_age_priority_s)
                     if score < best:
                         best, key = score, k
             q = self.queues.pop(key)
-            wall, data, pos = q.pop()
+            wall, data, d = q.pop()
             if q and _digest_signer(data):
                 # an older packet that carries its signer's certificate is not superseded by a
                 # digest-signed one, which could not be verified without it: it goes first
@@ -555,7 +557,7 @@ class FairInbox:
                         older = q[k]
                         self.superseded += len(q) - 1
                         self.size -= len(q) - 1
-                        self.queues[key] = deque([(wall, data, pos)])
+                        self.queues[key] = deque([(wall, data, d)])
                         return older[0], older[1]
             self.superseded += len(q)
             self.size -= 1 + len(q)
