@@ -407,7 +407,8 @@ class Screen:
     from my speed: :func:`reach_m`) is *thinned*: one CAM per ``thin_interval_s`` goes on,
     the others are set aside, so a far tram costs what a tram sending CAMs at 1 Hz costs
     (which ETSI allows, and which the decision must handle anyway); once within reach every
-    CAM goes on. The GN source position is the sender's own (the CAM's reference position
+    CAM goes on. So is a sender surely farther than ``near_track.width_m`` from every track
+    (a tram is on one): its CAMs can only show it misbehaving, and one a second shows that. The GN source position is the sender's own (the CAM's reference position
     comes from the same receiver); it is not verified, but a forged one can only make a
     packet be dropped or thinned, which a forger could have done by not sending; a station
     within reach is never thinned, whatever a forger claims from afar in its name. DENMs
@@ -418,6 +419,7 @@ class Screen:
     corridor: Corridor | None = None
     thin_interval_s: float = 0.0          # 0: no thinning
     reach_m: float = math.inf             # full rate within; inf while my position is unknown
+    near_track: Corridor | None = None    # full rate inside; outside, surely off every track: thinned
     ignored: Counter = field(default_factory=Counter)
     last_admitted: dict = field(default_factory=dict)   # GN source -> time of its last CAM let on (thinned)
 
@@ -431,17 +433,22 @@ class Screen:
             why = f'farther than {self.corridor.width_m:.0f} m from every track'
         elif d is not None and d > self.beyond_m:
             why = f'farther than {self.beyond_m:.0f} m from me'
-        elif d is not None and d > self.reach_m and self.thin_interval_s > 0.0 and now_s is not None:
+        elif self.thin_interval_s <= 0.0 or now_s is None:
+            return True
+        elif d is not None and d > self.reach_m:
+            why = f'beyond reach, thinned to one CAM per {self.thin_interval_s:g} s'
+        elif self.near_track is not None and seen.position not in self.near_track:
+            why = (f'farther than {self.near_track.width_m:.0f} m from every track, thinned to one CAM per '
+                   f'{self.thin_interval_s:g} s')
+        else:
+            return True
+        if why.endswith(' s'):
             last = self.last_admitted.get(seen.mid)
-            if last is not None and 0.0 <= now_s - last < self.thin_interval_s:
-                why = f'beyond reach, thinned to one CAM per {self.thin_interval_s:g} s'
-            else:
+            if last is None or not 0.0 <= now_s - last < self.thin_interval_s:
                 if len(self.last_admitted) >= 4096:
                     self.last_admitted.clear()      # a flood of spoofed addresses: start again
                 self.last_admitted[seen.mid] = now_s
                 return True
-        else:
-            return True
         self.ignored[why] += 1
         return False
 

@@ -138,8 +138,11 @@ class V2xBridgeNode(ros.GuardedNode):
                 'CAMs sent from farther than this from my own position are set aside unread '
                 '(0: none)', 0.0, 100000.0)),
             'thin_interval_s': (1.0, ros.float_param(
-                'CAMs of a station beyond reach: one per this interval goes on, the others are set aside '
-                'unread (0: every CAM)', 0.0, 10.0)),
+                'CAMs of a station beyond reach or off every track: one per this interval goes on, the '
+                'others are set aside unread (0: every CAM)', 0.0, 10.0)),
+            'thin_off_track_m': (50.0, ros.float_param(
+                "Off every track: farther than this (the collision node's misbehaviour distance; 0: not "
+                'thinned for it)', 0.0, 10000.0)),
             'reach_horizon_s': (4.0, ros.float_param(
                 'Reach: how long both trams may close in at full speed (reaction time, caution margin, '
                 'the gap to the next CAM) ...', 0.5, 60.0)),
@@ -175,10 +178,14 @@ class V2xBridgeNode(ros.GuardedNode):
                                 self.station_id, verifier, self.signer, self.counts)
         self.security_name = f"security {p['security']}, {pki_name}"
         self.budget_s = p['receive_budget_ms'] * 1e-3
-        corridor = None
-        if p['ignore_off_track_m'] > 0:
-            corridor = load_map(p['map_file'] or default_map_path()).corridor(p['ignore_off_track_m'])
-        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor, p['thin_interval_s'])
+        corridor = near_track = None
+        if p['ignore_off_track_m'] > 0 or p['thin_off_track_m'] > 0:
+            track_map = load_map(p['map_file'] or default_map_path())
+            corridor = track_map.corridor(p['ignore_off_track_m']) if p['ignore_off_track_m'] > 0 else None
+            # 10 m cells: a sender inside is at most ~85 m off a track, outside surely beyond 50 m
+            near_track = track_map.corridor(p['thin_off_track_m'], 10.0) if p['thin_off_track_m'] > 0 else None
+        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor, p['thin_interval_s'],
+                             near_track=near_track)
         self.reach = (p['max_tram_speed_mps'], p['reach_horizon_s'], p['reach_braking_mps2'])
         self.own_position: tuple[float, float] | None = None
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)

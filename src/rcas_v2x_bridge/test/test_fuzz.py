@@ -96,7 +96,8 @@ def test_ten_thousand_malformed_frames_are_rejected_counted_and_never_published(
         bridge = V2xBridgeNode(context=ctx, namespace='/tram_b', parameter_overrides=[
             Parameter('station_id', value=2), Parameter('radio', value='dds'),
             # every frame to the decoder: none set aside unread for its GN position
-            Parameter('ignore_off_track_m', value=0.0), Parameter('ignore_beyond_m', value=0.0)])
+            Parameter('ignore_off_track_m', value=0.0), Parameter('ignore_beyond_m', value=0.0),
+            Parameter('thin_interval_s', value=0.0)])
         probe = Node('probe', context=ctx)
         published: list = []
         probe.create_subscription(Cam, '/tram_b/v2x/cam_received', published.append, ros.STATE_QOS)

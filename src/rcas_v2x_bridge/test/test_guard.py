@@ -357,3 +357,33 @@ def test_stations_beyond_reach_are_thinned_to_one_cam_a_second(world):
     for k in range(3):
         box.put(denm_packet(denm, src, 1 + k, 500, signer(2), T + 2.6 + 0.01 * k), T + 2.6 + 0.01 * k)
     assert box.screen.ignored['beyond reach, thinned to one CAM per 1 s'] == 22
+
+
+def test_stations_surely_off_every_track_are_thinned_too(world):
+    from rcas_common.track_map import default_map_path, load_map
+
+    _, signer = world
+    track = load_map(default_map_path())
+    on = track.point_at('depot_1', 500.0)
+    north = 1.0 / 111_195.0
+    near = track.corridor(50.0, 10.0)
+    assert near.outer_m < 95.0
+    screen = Screen(corridor=track.corridor(100.0), thin_interval_s=1.0, near_track=near)
+    box = FairInbox(screen=screen, own_position=(on.latitude_deg, on.longitude_deg))
+
+    def at(station: int, metres_north: float, t: float) -> bytes:
+        return cam_packet(dataclasses.replace(cam(station, t), latitude_deg=on.latitude_deg + metres_north * north,
+                                              longitude_deg=on.longitude_deg), t, signer(station))
+    for k in range(20):                         # 2 s at 10 Hz
+        t = T + 0.1 * k + 0.01
+        box.put(at(1, 30.0, t), t)              # beside the track: every CAM
+        box.put(at(2, 95.0, t), t)              # surely off every track, inside the 100 m corridor
+        box.put(at(3, 400.0, t), t)             # beyond the 100 m corridor (and its cells): none
+    why = 'farther than 50 m from every track, thinned to one CAM per 1 s'
+    assert box.screen.ignored == {why: 18, 'farther than 100 m from every track': 20}
+    # without thinning the station 95 m off is read every time (the collision node flags it)
+    box = FairInbox(screen=Screen(corridor=track.corridor(100.0), near_track=near),
+                    own_position=(on.latitude_deg, on.longitude_deg))
+    for k in range(5):
+        box.put(at(2, 95.0, T + 0.1 * k), T + 0.1 * k)
+    assert box.size == 4 and not box.screen.ignored          # (4 queued per source: the oldest dropped)
