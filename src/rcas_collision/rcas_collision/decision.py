@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rcas_common.checks import require
-from rcas_common.track_map import TrackMap, heading_difference_deg
+from rcas_common.track_map import MAX_TRAM_SPEED_MPS, TrackMap, heading_difference_deg
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
 TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON, TYPE_FLANK = 0, 1, 2, 3
@@ -77,7 +77,7 @@ class DecisionConfig:
     stale_after_s: float = 1.5       # an older CAM is widened by what the tram could have done since
     lost_after_s: float = 5.0        # 1 Hz CAMs with 2-3 s gaps are normal: lost after more
     forget_after_s: float = 60.0     # ... until it could be anywhere
-    max_tram_speed_mps: float = 80.0 / 3.6
+    max_tram_speed_mps: float = MAX_TRAM_SPEED_MPS
     other_braking_mps2: float = 1.0  # head-on: the other brakes this hard after t_r (on our DENM)
     min_branch_probability: float = 0.9
     uncertainty_sigmas: float = 0.0

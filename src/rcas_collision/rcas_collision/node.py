@@ -38,14 +38,13 @@ from rcas_collision.decision import (
 )
 from rcas_collision.liveness import Liveness, LivenessConfig
 from rcas_common import ros
-from rcas_common.track_map import default_map_path, load_map
+from rcas_common.track_map import MAX_TRAM_SPEED_MPS, OFF_TRACK_M, default_map_path, load_map
 from rcas_msgs.msg import BrakingPrediction, BridgeHealth, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
 UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
 UNKNOWN_SPEED_STD_MPS = 0.5
 LATE_CAM_S = 0.5
-OFF_TRACK_M = 50.0              # a tram farther from every track (inside the map) misbehaves
 
 
 class CollisionNode(ros.GuardedNode):
@@ -61,7 +60,7 @@ class CollisionNode(ros.GuardedNode):
                                                    0.5, 60.0)),
             'stale_after_s': (1.5, ros.float_param(
                 'Older CAMs are widened by what the tram can have done since (brakes, traction)', 0.1, 30.0)),
-            'max_tram_speed_mps': (80.0 / 3.6, ros.float_param('For widening stale CAMs', 1.0, 50.0)),
+            'max_tram_speed_mps': (MAX_TRAM_SPEED_MPS, ros.float_param('For widening stale CAMs', 1.0, 50.0)),
             'other_braking_mps2': (1.0, ros.float_param('Head-on: the other brakes this hard after t_r',
                                                         0.1, 5.0)),
             'min_branch_probability': (0.9, ros.float_param(

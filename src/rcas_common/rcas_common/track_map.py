@@ -28,6 +28,11 @@ from rcas_common.paths import share_file
 
 _GEOD = Geod(ellps='WGS84')
 
+# What every node judges a tram by: its top speed in service, and how far from every
+# track (inside the map) a tram may report itself before it is not on one (misbehaviour).
+MAX_TRAM_SPEED_MPS = 80.0 / 3.6
+OFF_TRACK_M = 50.0
+
 
 class TrackMapError(ValueError):
     """A map file or feature that cannot be used, with the feature named."""

@@ -38,7 +38,7 @@ from collections import Counter, OrderedDict, deque
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from rcas_common.track_map import Corridor
+from rcas_common.track_map import MAX_TRAM_SPEED_MPS, Corridor
 from rcas_v2x_bridge.cam_codec import CodecError
 from rcas_v2x_bridge.geonet import GN_VERSION
 from rcas_v2x_bridge.its import east_north_m, timestamp_its_ms, unix_s_from_timestamp_its
@@ -418,39 +418,51 @@ class Screen:
     beyond_m: float = math.inf
     corridor: Corridor | None = None
     thin_interval_s: float = 0.0          # 0: no thinning
-    reach_m: float = math.inf             # full rate within; inf while my position is unknown
     near_track: Corridor | None = None    # full rate inside; outside, surely off every track: thinned
+    max_speed_mps: float = MAX_TRAM_SPEED_MPS   # the reach (:func:`reach_m`): a tram's top speed, ...
+    reach_horizon_s: float = 4.0
+    reach_braking_mps2: float = 1.0
+    reach_m: float = math.inf             # full rate within; inf while my speed is unknown (set_speed)
     ignored: Counter = field(default_factory=Counter)
     last_admitted: dict = field(default_factory=dict)   # GN source -> time of its last CAM let on (thinned)
 
-    def admits(self, seen: Peek, own_position: tuple[float, float] | None, now_s: float | None = None) -> bool:
-        """Whether the packet goes on; if not, its reason is counted (``now_s``: the
-        arrival time, for thinning)."""
+    def set_speed(self, speed_mps: float | None) -> None:
+        """My speed from a valid estimate (None or NaN: unknown, nothing is thinned for reach)."""
+        known = speed_mps is not None and math.isfinite(speed_mps)
+        self.reach_m = (reach_m(speed_mps, self.max_speed_mps, self.reach_horizon_s, self.reach_braking_mps2)
+                        if known else math.inf)
+
+    def admits(self, seen: Peek, own_position: tuple[float, float] | None,
+               now_s: float | None = None) -> float | None:
+        """Whether the packet goes on: None if it is set aside (its reason counted), else the
+        sender's distance from me in metres (NaN where either position is unknown).
+        ``now_s``: the arrival time, for thinning."""
         if seen.header_type != 0x50 or seen.position is None:
-            return True
-        d = distance_m(*own_position, *seen.position) if own_position is not None else None
+            return math.nan
         if self.corridor is not None and seen.position not in self.corridor:
-            why = f'farther than {self.corridor.width_m:.0f} m from every track'
-        elif d is not None and d > self.beyond_m:
-            why = f'farther than {self.beyond_m:.0f} m from me'
-        elif self.thin_interval_s <= 0.0 or now_s is None:
-            return True
-        elif d is not None and d > self.reach_m:
+            self.ignored[f'farther than {self.corridor.width_m:.0f} m from every track'] += 1
+            return None
+        d = distance_m(*own_position, *seen.position) if own_position is not None else math.nan
+        if d > self.beyond_m:
+            self.ignored[f'farther than {self.beyond_m:.0f} m from me'] += 1
+            return None
+        if self.thin_interval_s <= 0.0 or now_s is None:
+            return d
+        if d > self.reach_m:
             why = f'beyond reach, thinned to one CAM per {self.thin_interval_s:g} s'
         elif self.near_track is not None and seen.position not in self.near_track:
             why = (f'farther than {self.near_track.width_m:.0f} m from every track, thinned to one CAM per '
                    f'{self.thin_interval_s:g} s')
         else:
-            return True
-        if why.endswith(' s'):
-            last = self.last_admitted.get(seen.mid)
-            if last is None or not 0.0 <= now_s - last < self.thin_interval_s:
-                if len(self.last_admitted) >= 4096:
-                    self.last_admitted.clear()      # a flood of spoofed addresses: start again
-                self.last_admitted[seen.mid] = now_s
-                return True
-        self.ignored[why] += 1
-        return False
+            return d
+        last = self.last_admitted.get(seen.mid)
+        if last is not None and 0.0 <= now_s - last < self.thin_interval_s:
+            self.ignored[why] += 1
+            return None
+        if len(self.last_admitted) >= 4096:
+            self.last_admitted.clear()      # a flood of spoofed addresses: start again
+        self.last_admitted[seen.mid] = now_s
+        return d
 
 
 def source_key(data: bytes) -> bytes:
@@ -499,8 +511,11 @@ class FairInbox:
 
     def put(self, data: bytes, wall_s: float) -> None:
         seen = peek(data)
-        if not self.screen.admits(seen, self.own_position, wall_s):
+        d = self.screen.admits(seen, self.own_position, wall_s)
+        if d is None:
             return
+        if math.isnan(d):
+            d = self.unknown_distance_m
         source = seen.mid
         # CAMs (single-hop) and DENMs (geo-broadcast) queue apart: a CAM never supersedes a DENM
         key = source + bytes((seen.header_type & 0xFF,))
@@ -526,9 +541,6 @@ class FairInbox:
                 self.dropped += 1
                 self.size -= 1
             # how far the source is, from my position when it came (a packet waits some ms)
-            here = self.own_position
-            d = (distance_m(here[0], here[1], *seen.position) if here is not None and seen.position is not None
-                 else self.unknown_distance_m)
             q.append((wall_s, data, d))
             self.size += 1
 

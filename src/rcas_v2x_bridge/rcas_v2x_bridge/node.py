@@ -43,7 +43,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 
 from rcas_common import ros
-from rcas_common.track_map import default_map_path, load_map
+from rcas_common.track_map import MAX_TRAM_SPEED_MPS, OFF_TRACK_M, default_map_path, load_map
 from rcas_msgs.msg import BridgeHealth, Cam, Denm, DenmRequest, RadioFrame, TramState
 from rcas_v2x_bridge import convert
 from rcas_v2x_bridge import pki
@@ -58,7 +58,6 @@ from rcas_v2x_bridge.guard import (
     Rejection,
     Screen,
     peek,
-    reach_m,
     source_key,
 )
 from rcas_v2x_bridge.link import PcapWriter
@@ -140,14 +139,15 @@ class V2xBridgeNode(ros.GuardedNode):
             'thin_interval_s': (1.0, ros.float_param(
                 'CAMs of a station beyond reach or off every track: one per this interval goes on, the '
                 'others are set aside unread (0: every CAM)', 0.0, 10.0)),
-            'thin_off_track_m': (50.0, ros.float_param(
+            'thin_off_track_m': (OFF_TRACK_M, ros.float_param(
                 "Off every track: farther than this (the collision node's misbehaviour distance; 0: not "
                 'thinned for it)', 0.0, 10000.0)),
             'reach_horizon_s': (4.0, ros.float_param(
                 'Reach: how long both trams may close in at full speed (reaction time, caution margin, '
                 'the gap to the next CAM) ...', 0.5, 60.0)),
             'reach_braking_mps2': (1.0, ros.float_param('... before both stop at this deceleration', 0.1, 5.0)),
-            'max_tram_speed_mps': (80.0 / 3.6, ros.float_param("Reach: the other tram's top speed", 1.0, 50.0)),
+            'max_tram_speed_mps': (MAX_TRAM_SPEED_MPS, ros.float_param("Reach: the other tram's top speed",
+                                                                       1.0, 50.0)),
         })
         if p['radio'] not in MEDIA:
             raise ros.ConfigError(f"parameter radio={p['radio']!r} is not one of {MEDIA}")
@@ -184,9 +184,8 @@ class V2xBridgeNode(ros.GuardedNode):
             corridor = track_map.corridor(p['ignore_off_track_m']) if p['ignore_off_track_m'] > 0 else None
             # 10 m cells: a sender inside is at most ~85 m off a track, outside surely beyond 50 m
             near_track = track_map.corridor(p['thin_off_track_m'], 10.0) if p['thin_off_track_m'] > 0 else None
-        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor, p['thin_interval_s'],
-                             near_track=near_track)
-        self.reach = (p['max_tram_speed_mps'], p['reach_horizon_s'], p['reach_braking_mps2'])
+        self.screen = Screen(p['ignore_beyond_m'] or math.inf, corridor, p['thin_interval_s'], near_track,
+                             p['max_tram_speed_mps'], p['reach_horizon_s'], p['reach_braking_mps2'])
         self.own_position: tuple[float, float] | None = None
         self.delays: deque[tuple[float, float]] = deque(maxlen=4096)   # (wall time, delay s)
         self.inbox_dropped_before = 0
@@ -267,11 +266,8 @@ class V2xBridgeNode(ros.GuardedNode):
 
     def on_state(self, state: TramState) -> None:
         self.latest = state
-        if state.valid and math.isfinite(state.speed_mps):
-            # stations beyond what my speed and theirs can close before their next CAM are thinned
-            self.screen.reach_m = reach_m(state.speed_mps, *self.reach)
-        else:
-            self.screen.reach_m = math.inf
+        # stations beyond what my speed and theirs can close before their next CAM are thinned
+        self.screen.set_speed(state.speed_mps if state.valid else None)
         if state.valid:
             self.own_position = (state.latitude_deg, state.longitude_deg)
             if self.medium is not None:
@@ -340,7 +336,7 @@ class V2xBridgeNode(ros.GuardedNode):
     def on_dds_frame(self, frame: RadioFrame) -> None:
         self.dds_frames_received += 1
         data = bytes(frame.data)
-        if self.screen.admits(peek(data), self.own_position, self.now_s()):
+        if self.screen.admits(peek(data), self.own_position, self.now_s()) is not None:
             self.on_packet(data)
 
     def on_medium_packet(self, data: bytes, wall_s: float) -> None:
