@@ -70,6 +70,15 @@ def test_tunnel_drift_is_bounded_and_the_estimate_comes_back(ostrava):
     assert max(s.outage_max_err_m for s in scores) < 72.0
 
 
+def test_a_parallel_track_born_after_a_drift_does_not_win_on_a_fresh_position(ostrava):
+    # Run 0 of the 60 s drift: the drift leaves the right hypothesis 7-11 m ahead along its
+    # track. A parallel-track hypothesis born then with a wide position took the returning
+    # fixes from it and was believed for 50 s; born as sure as its parent, it is not.
+    scores = runs(ostrava, 1, outage_s=60.0, outage_drift_mps2=0.01, length_m=(2 * 60.0 + 300.0) * 11.0, **CLEAN)
+    assert scores[0].reacquire_s <= 5.0, scores[0].reacquire_s
+    assert scores[0].believed_wrong == 0
+
+
 def test_long_outage_ends_dead_reckoning_then_reacquires(ostrava):
     scores = runs(ostrava, 3, outage_s=240.0, length_m=(2 * 240.0 + 300.0) * 11.0, **CLEAN)
     assert all(s.reacquire_s <= 5.0 for s in scores), [s.reacquire_s for s in scores]

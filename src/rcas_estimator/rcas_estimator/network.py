@@ -132,6 +132,9 @@ class NetworkConfig:
             raise ValueError(f'correlated_share must be in [0, 1), got {self.correlated_share!r}')
 
 
+BIRTH_VAR_S_M2 = 1.0   # where two tracks' places along them may differ (their geometry)
+
+
 class NetworkEstimator(TrackEstimator):
     """Sensor checks of :class:`TrackEstimator`, fusion on the track graph."""
 
@@ -234,8 +237,12 @@ class NetworkEstimator(TrackEstimator):
             behind = abs(proj.s_m - s0)
             leg = PathLeg(proj.track_id, d_dir, s0, top.state.s - behind,
                           (other.length_m - s0) if d_dir > 0 else s0)
+            # Born as sure of its place along the track as the hypothesis it is born beside
+            # (plus the two tracks' own difference): a new-born given a wide position would
+            # be judged fresh against a hypothesis whose position carries a drift's error,
+            # and win on that alone.
             P = top.state.P.copy()
-            P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], self.config.filter.var_s)
+            P[kalman.S, kalman.S] += BIRTH_VAR_S_M2
             self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
                                         top.log_w + math.log(self.net.birth_share)))
             self.counters['hypotheses spawned'] += 1
