@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -99,6 +101,22 @@ class DecisionConfig:
         if not 0.0 <= self.negligible_branch_probability < self.min_branch_probability <= 1.0:
             raise DecisionError('need 0 <= negligible_branch_probability < min_branch_probability <= 1, got '
                                 f'{self.negligible_branch_probability} and {self.min_branch_probability}')
+
+
+# node parameter -> DecisionConfig field, where the names differ
+_PARAM_FIELDS = {'cam_timeout_s': 'lost_after_s'}
+
+
+def config_from_params(p: Mapping[str, Any]) -> DecisionConfig:
+    """The configuration from the collision node's parameters (the node's declared values, or
+    a tram's parameter file: keys it does not give keep the defaults)."""
+    names = set(DecisionConfig.__dataclass_fields__)
+    values = {_PARAM_FIELDS.get(k, k): v for k, v in p.items()}
+    return DecisionConfig(**{k: v for k, v in values.items() if k in names})
+
+
+def latch_from_params(p: Mapping[str, Any]) -> WarningLatch:
+    return WarningLatch(p.get('warning_hold_s', 2.0), p.get('release_margin_m', 3.0))
 
 
 @dataclass(frozen=True)

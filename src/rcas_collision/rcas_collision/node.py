@@ -28,13 +28,13 @@ from rcas_collision.decision import (
     LEVEL_NONE,
     LEVEL_WARNING,
     Decision,
-    DecisionConfig,
     Other,
     Own,
     RecentAcceleration,
-    WarningLatch,
     announced_braking,
+    config_from_params,
     decide,
+    latch_from_params,
 )
 from rcas_collision.liveness import Liveness, LivenessConfig
 from rcas_common import ros
@@ -101,18 +101,9 @@ class CollisionNode(ros.GuardedNode):
         # off every track: 0.2 us against 0.25 ms for the projection; 250 kB for Ostrava
         self.on_track = self.map.corridor(15.0, 10.0)
         self.off_track_seen: dict[int, tuple[tuple[float, float], float]] = {}
-        self.config = DecisionConfig(
-            reaction_time_s=p['reaction_time_s'], safety_margin_m=p['safety_margin_m'],
-            caution_time_s=p['caution_time_s'], max_lateral_m=p['max_lateral_m'],
-            lookahead_s=p['lookahead_s'], stale_after_s=p['stale_after_s'], lost_after_s=p['cam_timeout_s'],
-            max_tram_speed_mps=p['max_tram_speed_mps'], other_braking_mps2=p['other_braking_mps2'],
-            min_branch_probability=p['min_branch_probability'], uncertainty_sigmas=p['uncertainty_sigmas'],
-            negligible_branch_probability=p['negligible_branch_probability'],
-            braking_under_way_mps2=p['braking_under_way_mps2'], on_sight_speed_mps=p['on_sight_speed_mps'],
-            on_sight_max_speed_mps=p['on_sight_max_speed_mps'],
-            normal_braking_mps2=p['normal_braking_mps2'])
+        self.config = config_from_params(p)
         self.length_m = p['vehicle_length_m']
-        self.latch = WarningLatch(p['warning_hold_s'], p['release_margin_m'])
+        self.latch = latch_from_params(p)
         self.input_timeout_s = p['input_timeout_s']
         # one 20 Hz timer checks the inputs and asserts the warnings' liveliness: a timeout is
         # declared up to one period early (never late); live, the bridge's lease tells sooner

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -133,6 +133,26 @@ class EstimatorConfig:
         require(self, ('max_offtrack_m', 'max_position_std_m', 'max_speed_std_mps', 'gnss_timeout_s', 'max_speed_mps',
                        'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
+
+
+def config_from_params(p: Mapping[str, Any]) -> EstimatorConfig:
+    """The configuration from the estimator node's parameters (the node's declared values, or
+    a tram's parameter file: keys it does not give keep the defaults)."""
+    d, f = EstimatorConfig(), FilterConfig()
+    return EstimatorConfig(
+        filter=FilterConfig(q=p.get('q', f.q), var_s=p.get('var_s', f.var_s), var_v=p.get('var_v', f.var_v),
+                            var_a=p.get('var_a', f.var_a)),
+        track_id=p.get('track_id', d.track_id), direction=p.get('driving_direction', d.direction),
+        antenna_offset_m=p.get('antenna_offset_m', d.antenna_offset_m),
+        max_offtrack_m=p.get('max_offtrack_m', d.max_offtrack_m),
+        max_position_std_m=p.get('max_position_std_m', d.max_position_std_m),
+        max_speed_std_mps=p.get('max_speed_std_mps', d.max_speed_std_mps),
+        gnss_timeout_s=p.get('gnss_timeout_s', d.gnss_timeout_s),
+        max_speed_mps=p.get('max_speed_mps', d.max_speed_mps),
+        max_tram_accel_mps2=p.get('max_tram_accel_mps2', d.max_tram_accel_mps2),
+        max_dead_reckoning_s=p.get('max_dead_reckoning_s', d.max_dead_reckoning_s),
+        min_fix_std_m=p.get('min_fix_std_m', d.min_fix_std_m),
+        imu_gravity_compensated=p.get('imu_gravity_compensated', d.imu_gravity_compensated))
 
 
 class Place(NamedTuple):

@@ -19,9 +19,8 @@ from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
 from rcas_common.track_map import default_map_path, load_map
-from rcas_estimator.estimator import Estimate, EstimatorConfig
+from rcas_estimator.estimator import Estimate, config_from_params
 from rcas_estimator.network import BRANCH_RULES, make_estimator
-from rcas_estimator.kalman import FilterConfig
 from rcas_msgs.msg import TrackPlace, TramState
 
 MAX_ALTERNATIVES = 8   # places published beside the best (the rest carry a negligible share)
@@ -33,15 +32,7 @@ class EstimatorNode(ros.GuardedNode):
         p = self._declare()
         track_map = load_map(p['map_file'] or default_map_path())
         self.get_logger().info(f'map {p["map_file"] or default_map_path()}: {track_map.report}')
-        config = EstimatorConfig(
-            filter=FilterConfig(q=p['q'], var_s=p['var_s'], var_v=p['var_v'], var_a=p['var_a']),
-            track_id=p['track_id'], direction=p['driving_direction'],
-            antenna_offset_m=p['antenna_offset_m'], max_offtrack_m=p['max_offtrack_m'],
-            max_position_std_m=p['max_position_std_m'], max_speed_std_mps=p['max_speed_std_mps'],
-            gnss_timeout_s=p['gnss_timeout_s'],
-            max_speed_mps=p['max_speed_mps'], max_tram_accel_mps2=p['max_tram_accel_mps2'],
-            max_dead_reckoning_s=p['max_dead_reckoning_s'], min_fix_std_m=p['min_fix_std_m'],
-            imu_gravity_compensated=p['imu_gravity_compensated'])
+        config = config_from_params(p)
         self.core = make_estimator(track_map, config, p['branch_rule'])   # refuses an unknown track_id
         self.map_digest = track_map.digest
         self.station_id = p['station_id']
