@@ -13,6 +13,7 @@
   <exec_depend>rcas_braking</exec_depend>
   <exec_depend>rcas_v2x_bridge</exec_depend>
   <exec_depend>rcas_collision</exec_depend>
+  <exec_depend>rcas_sim</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -31,59 +31,24 @@ import numpy as np
 from rcas_bringup import sensors
 from rcas_bringup.bags import write_bag
 from rcas_bringup.closed_loop import DEPLOYED, T0, graph_loop
-from rcas_bringup.network_scenario import Route, route_path
 from rcas_bringup.tram import MAP_NODES, merge_overrides
 from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
 from rcas_common import ros
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
+from rcas_sim.lines import Route, route_path
+from rcas_sim.traffic import TRAM_LENGTH_M, Driver, Traffic, TramPlan
 from rcas_v2x_bridge.its import CamGenState, Kinematics, cam_due
 
-TRAM_LENGTH_M = 15.1
 # Every tram's receiver: errors correlated over 30 s (Gauss-Markov, 2 m per axis) plus 0.5 m
 # of white noise. The others' CAMs carry their estimate (a point on their track, as the bridge
 # sends it from TramState), off along the track by an error of the same model, 1.5 m, and report
 # it as a 95 % confidence of 2 sigma.
 GNSS_STD_M, GNSS_TAU_S, GNSS_WHITE_M = 2.0, 30.0, 0.5
 CAM_STD_M = 1.5
-LOOK_AHEAD_M = 400.0     # a driver sees (and the model follows) the tram ahead this far
 
 
-@dataclass(frozen=True)
-class Driver:
-    """How one tram is driven, on sight.
-
-    Attributes:
-        line_speed_mps: Cruising speed between stops.
-        accel_mps2: Moving off and picking up speed.
-        service_decel_mps2: The normal braking the driver draws up with (0.8-1.3).
-        standstill_gap_m: How far behind a standing tram the driver stops (1.5-3).
-        creep_speed_mps: Closing up within ``creep_within_m`` of a standing tram (1-2).
-    """
-
-    line_speed_mps: float = 40.0 / 3.6
-    accel_mps2: float = 1.0
-    service_decel_mps2: float = 1.0
-    standstill_gap_m: float = 2.0
-    creep_speed_mps: float = 1.5
-    creep_within_m: float = 15.0
-
-
-@dataclass(frozen=True)
-class Tram:
-    """One tram of a scene: where it drives, when it sets off, where it stops."""
-
-    station_id: int
-    route: Route
-    start_d: float = 0.0
-    depart_s: float = 0.0
-    stops: tuple[tuple[float, float], ...] = ()   # (path distance of the front, dwell s)
-    driver: Driver = Driver()
-    cam_loss: float = 0.1            # share of its CAMs lost
-    gaps_per_min: float = 1.0        # 2-3 s gaps (several CAMs lost in a row) per minute
-    enters_at_departure: bool = False   # not on the map before it departs (leaves a terminus)
-
-    def present(self, t: float) -> bool:
-        return not self.enters_at_departure or t >= self.depart_s
+# One tram of a scene: where it drives, when it sets off, where it stops (the traffic core's plan)
+Tram = TramPlan
 
 
 @dataclass(frozen=True)
@@ -95,113 +60,20 @@ class Scene:
     note: str = ''
 
 
-@dataclass
-class _Motion:
-    d: float
-    v: float = 0.0
-    a: float = 0.0
-    stop: int = 0                    # index of the next stop to serve
-    dwell_until: float = -math.inf
-    brake_until_stop_at: float = math.inf   # obeying a warning: brakes from then to standstill
-    gen: CamGenState = field(default_factory=CamGenState)
-    quiet_until: float = -math.inf   # a CAM gap
-
-
-class Fleet:
-    """The true motion of every tram of a scene, each driven on sight."""
+class Fleet(Traffic):
+    """The true motion of every tram of a scene, each driven on sight (the traffic core of
+    rcas_sim, without merge signalling: the scenes meet at merges on purpose), and the CAMs
+    the others send."""
 
     def __init__(self, track_map: TrackMap, scene: Scene, seed: int, gnss_tau_s: float = GNSS_TAU_S) -> None:
-        self.map, self.scene = track_map, scene
-        self.t = 0.0
-        self.motion = [_Motion(tr.start_d) for tr in scene.trams]
+        super().__init__(track_map, scene.trams, merges=False)
+        self.scene = scene
         self.rng = np.random.default_rng(seed + 101)
         self._phi = math.exp(-0.1 / gnss_tau_s)
         # each tram's own receiver error (Gauss-Markov per axis): what its CAMs report
         self._bias = [self.rng.normal(0.0, CAM_STD_M, 2) for _ in scene.trams]
-        # where each track lies on each tram's route: track -> [(leg index)]
-        self._legs = [{} for _ in scene.trams]
-        for i, tr in enumerate(scene.trams):
-            for k, leg in enumerate(tr.route.legs):
-                self._legs[i].setdefault(leg.track_id, []).append(k)
-
-    def place(self, i: int) -> tuple[str, float, int]:
-        tr, m = self.scene.trams[i], self.motion[i]
-        return tr.route.place(min(m.d, tr.route.length_m))
-
-    def ahead(self, i: int) -> tuple[float, int, float]:
-        """(gap from tram i's front to the rear of the nearest tram ahead on its route, that
-        tram's index, its speed); (inf, -1, 0) when none is within sight."""
-        tr, m = self.scene.trams[i], self.motion[i]
-        best = (math.inf, -1, 0.0)
-        if not tr.present(self.t):
-            return best
-        for j in range(len(self.scene.trams)):
-            if j == i or not self.scene.trams[j].present(self.t):
-                continue
-            tid, s, direction = self.place(j)
-            for k in self._legs[i].get(tid, ()):
-                leg = tr.route.legs[k]
-                lo, hi = min(leg.s_from, leg.s_to), max(leg.s_from, leg.s_to)
-                if not lo - 1e-6 <= s <= hi + 1e-6:
-                    continue
-                at = tr.route.starts[k] + abs(s - leg.s_from) - m.d
-                rear = at - TRAM_LENGTH_M if direction == leg.direction else at
-                if -TRAM_LENGTH_M < at and rear < LOOK_AHEAD_M and rear < best[0]:
-                    best = (rear, j, self.motion[j].v)
-        return best
-
-    def _target(self, i: int) -> tuple[float, bool]:
-        """How far tram i may still drive (to its next stop, to its standstill gap behind the
-        tram ahead, to the end of its route), and whether a standing tram sets it."""
-        tr, m = self.scene.trams[i], self.motion[i]
-        target, behind_standing = tr.route.length_m - m.d, False
-        if m.stop < len(tr.stops):
-            target = min(target, tr.stops[m.stop][0] - m.d)
-        gap, _, v_lead = self.ahead(i)
-        if gap - tr.driver.standstill_gap_m < target:
-            target, behind_standing = gap - tr.driver.standstill_gap_m, v_lead < 0.1
-        return target, behind_standing
-
-    def _accel(self, i: int) -> float:
-        tr, m, dr = self.scene.trams[i], self.motion[i], self.scene.trams[i].driver
-        if self.t < tr.depart_s or self.t < m.dwell_until:
-            return -m.v / 0.1 if m.v > 0 else 0.0
-        if self.t >= m.brake_until_stop_at:
-            if m.v > 0.0:
-                return -1.3     # obeying the warning: the service brake's full notch
-            m.brake_until_stop_at = math.inf
-        target, behind_standing = self._target(i)
-        if target <= 0.05:
-            return -m.v / 0.1 if m.v > 0 else 0.0
-        # the speed the driver allows himself here: down to a stop at the target at his normal
-        # rate; behind a standing tram down to creeping over the last creep_within_m
-        b = dr.service_decel_mps2
-        cap = math.sqrt(2.0 * b * max(target - 0.3, 0.0))
-        if behind_standing:
-            creep = min(dr.creep_speed_mps, cap)
-            cap = max(creep, math.sqrt(dr.creep_speed_mps ** 2 + 2.0 * b * max(target - dr.creep_within_m, 0.0))) \
-                if target > dr.creep_within_m else creep
-        cap = min(cap, dr.line_speed_mps)
-        if m.v > cap + 1e-3:
-            # brake along it (harder only when the target came nearer than it could plan for)
-            return -min((m.v - cap) / 0.1, max(b, m.v * m.v / (2.0 * max(target, 0.05))), 3.0)
-        return min(dr.accel_mps2, (cap - m.v) / 0.1)
-
-    def advance(self, dt: float = 0.1) -> None:
-        accels = [self._accel(i) for i in range(len(self.motion))]
-        for i, (m, a) in enumerate(zip(self.motion, accels, strict=True)):
-            tr = self.scene.trams[i]
-            v1 = max(m.v + a * dt, 0.0)
-            m.d += 0.5 * (m.v + v1) * dt
-            m.a = (v1 - m.v) / dt
-            m.v = v1
-            if m.stop < len(tr.stops) and m.v == 0.0 and abs(tr.stops[m.stop][0] - m.d) < 3.0 \
-                    and self.t >= tr.depart_s:
-                m.dwell_until = self.t + tr.stops[m.stop][1]
-                m.stop += 1
-            elif m.stop < len(tr.stops) and m.d > tr.stops[m.stop][0] + 3.0:
-                m.stop += 1   # passed it (a queue moved it up beyond the stop): not served
-        self.t = round(self.t + dt, 6)
+        self._gen = [CamGenState() for _ in scene.trams]
+        self._quiet_until = [-math.inf for _ in scene.trams]   # a CAM gap
 
     def cams(self) -> list[tuple[int, float, float, float, float, float]]:
         """The CAMs the other trams send now (ETSI generation rules, with loss and gaps):
@@ -211,7 +83,7 @@ class Fleet:
         for i in range(1, len(self.scene.trams)):
             tr, m = self.scene.trams[i], self.motion[i]
             self._bias[i] = self._phi * self._bias[i] + self.rng.normal(0.0, q, 2)
-            if not tr.present(self.t):
+            if not self.present(i):
                 continue
             tid, s, direction = self.place(i)
             p = self.map.point_at(tid, s, direction)
@@ -221,10 +93,10 @@ class Fleet:
             s_cam = min(max(s + direction * err, 0.0), self.map.tracks[tid].length_m)
             q_ = self.map.point_at(tid, s_cam, direction)
             lat, lon = q_.latitude_deg, q_.longitude_deg
-            send, m.gen = cam_due(m.gen, self.t, Kinematics(x, y, p.heading_deg, m.v))
-            if self.t >= m.quiet_until and self.rng.random() < tr.gaps_per_min / 600.0:
-                m.quiet_until = self.t + self.rng.uniform(2.0, 3.0)
-            if not send or self.t < m.quiet_until or self.rng.random() < tr.cam_loss:
+            send, self._gen[i] = cam_due(self._gen[i], self.t, Kinematics(x, y, p.heading_deg, m.v))
+            if self.t >= self._quiet_until[i] and self.rng.random() < tr.gaps_per_min / 600.0:
+                self._quiet_until[i] = self.t + self.rng.uniform(2.0, 3.0)
+            if not send or self.t < self._quiet_until[i] or self.rng.random() < tr.cam_loss:
                 continue
             out.append((tr.station_id, lat, lon, p.heading_deg, m.v, m.a))
         return out

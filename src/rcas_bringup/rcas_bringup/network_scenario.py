@@ -26,74 +26,11 @@ import numpy as np
 
 from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap
+from rcas_sim.lines import Route, route_path   # noqa: F401 (the scenarios' paths; one home)
 
 # The route of the bundled runs: DPO route 11, whose longest drivable path through
 # its ways is 31.8 km with 17 facing switches and 17 merges.
 ROUTE = '11'
-
-
-@dataclass(frozen=True)
-class Route:
-    """A drivable path: legs with their start distance along the path."""
-
-    legs: tuple[Leg, ...]
-    starts: tuple[float, ...]
-
-    @property
-    def length_m(self) -> float:
-        return self.starts[-1] + self.legs[-1].length_m
-
-    def place(self, d: float) -> tuple[str, float, int]:
-        i = max(int(np.searchsorted(self.starts, d, side='right')) - 1, 0)
-        leg = self.legs[i]
-        return leg.track_id, leg.s_from + leg.direction * (d - self.starts[i]), leg.direction
-
-    def tracks_between(self, d_from: float, d_to: float) -> set[str]:
-        """The tracks of every leg overlapping [d_from, d_to]."""
-        return {leg.track_id for leg, s0 in zip(self.legs, self.starts, strict=True)
-                if s0 <= d_to and s0 + leg.length_m >= d_from}
-
-    def cut(self, d_from: float, d_to: float) -> Route:
-        legs, starts = [], []
-        for leg, s0 in zip(self.legs, self.starts, strict=True):
-            a, b = max(s0, d_from), min(s0 + leg.length_m, d_to)
-            if b <= a:
-                continue
-            legs.append(Leg(leg.track_id, leg.direction, leg.s_from + leg.direction * (a - s0),
-                            leg.s_from + leg.direction * (b - s0)))
-            starts.append(a - d_from)
-        return Route(tuple(legs), tuple(starts))
-
-
-def route_path(track_map: TrackMap, ref: str = ROUTE, exclude: frozenset[str] = frozenset()) -> Route:
-    """The longest path through the ways of a route that the graph lets a tram drive (not
-    over the ``exclude`` tracks: without one direction's ways, the other direction's)."""
-    ways = [t for t, refs in track_map.routes.items() if ref in refs and t not in exclude]
-    if not ways:
-        raise ValueError(f'no ways of route {ref!r} in the map')
-    best: list[tuple[str, int]] = []
-    best_len = -1.0
-    for start in ways:
-        for direction in (1, -1):
-            path, used = [(start, direction)], {start}
-            while True:
-                nexts = [(t, d) for t, d in track_map.successors(*path[-1])
-                         if t not in used and t not in exclude and ref in track_map.routes[t]]
-                if not nexts:
-                    break
-                path.append(nexts[0])
-                used.add(nexts[0][0])
-            length = sum(track_map.tracks[t].length_m for t, _ in path)
-            if length > best_len:
-                best, best_len = path, length
-    legs, starts, d = [], [], 0.0
-    for tid, direction in best:
-        t = track_map.tracks[tid]
-        s0, s1 = (0.0, t.length_m) if direction > 0 else (t.length_m, 0.0)
-        legs.append(Leg(tid, direction, s0, s1))
-        starts.append(d)
-        d += t.length_m
-    return Route(tuple(legs), tuple(starts))
 
 
 @dataclass(frozen=True)

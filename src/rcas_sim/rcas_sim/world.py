@@ -1,0 +1,269 @@
+"""One Monte Carlo task: the whole city for a while, every tram running its RCAS chain.
+
+A task draws its hazards and faults from its seed, then runs the city twice on the same
+timetable and the same hazards: once as it is (each tram's chain judging, a warned driver
+braking after his reaction time) and once without the system (no chain, nobody warned),
+which says where the hazards would have led to collisions. Both runs are identical until
+the first warning is obeyed.
+
+Hazards (per tram-hour of service, Poisson, each at a random moment of a tram in service):
+
+* ``sudden_stop``: the tram brakes at 2.5 m/s^2 to a standstill (an obstacle, a pedestrian),
+  then stands 20 s;
+* ``inattentive``: the driver does not brake for the tram ahead for ``inattentive_s``
+  (stops, signals and curves he still keeps) unless warned;
+* ``runs_signal``: the driver does not stop at the next merge's signal.
+
+Faults: GNSS outages (10-60 s), multipath jumps (20-50 m for 1 s), tachograph slip
+(+3 m/s for 2 s), and a crash of a tram's RCAS (its chain restarts from nothing after 5-20 s;
+meanwhile it neither sends CAMs nor judges), per tram-hour. Sensors: GNSS 10 Hz with an
+error correlated over 30 s (Gauss-Markov, 2 m per axis, plus 0.5 m white), tachograph 2 Hz
+(0.2 m/s), IMU 10 Hz (0.3 m/s^2). Drivers react to a WARNING after a log-normal reaction
+time (median 0.9 s, 10 % above 1.3 s), then brake at the full service notch (1.3 m/s^2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
+from rcas_common.track_map import TrackMap
+from rcas_sim.chain import ChainConfig, TramChain
+from rcas_sim.channel import DELAY_S, Channel
+from rcas_sim.city import Timetable, city_plans
+from rcas_sim.lines import Line
+from rcas_sim.traffic import DT_S, Traffic
+
+WARNED_DECEL_MPS2 = 1.3
+ANTENNA_BEHIND_M = 2.0
+
+
+@dataclass(frozen=True)
+class Hazards:
+    sudden_stop_per_h: float = 0.5
+    inattentive_per_h: float = 0.5
+    inattentive_s: float = 120.0
+    runs_signal_per_h: float = 0.2
+
+
+@dataclass(frozen=True)
+class Faults:
+    gnss_outage_per_h: float = 1.0
+    multipath_per_h: float = 2.0
+    slip_per_h: float = 1.0
+    crash_per_h: float = 0.1
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    seed: int
+    duration_s: float = 600.0
+    warmup_s: float = 60.0          # not scored: the chains start, the traffic settles
+    headway_s: float = 480.0
+    hazards: Hazards = Hazards()
+    faults: Faults = Faults()
+    refs: tuple[str, ...] = ()      # lines to run (empty: all)
+
+
+@dataclass
+class Event:
+    t: float
+    tram: int           # station id
+    kind: str
+    other: int = 0
+    value: float = math.nan
+    detail: str = ''
+
+
+@dataclass
+class TaskResult:
+    spec: dict
+    tram_hours: float = 0.0
+    decisions: int = 0
+    degraded: int = 0
+    warnings: list[Event] = field(default_factory=list)
+    cautions: list[Event] = field(default_factory=list)
+    collisions: list[Event] = field(default_factory=list)          # with the system
+    collisions_without: list[Event] = field(default_factory=list)  # the same hazards, no system
+    hazards: list[Event] = field(default_factory=list)
+    conflicts: list[dict] = field(default_factory=list)
+    cams_sent: int = 0
+    cams_heard: int = 0
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+
+
+def _poisson_times(rng: np.random.Generator, rate_per_h: float, t0: float, t1: float) -> list[float]:
+    n = rng.poisson(rate_per_h * (t1 - t0) / 3600.0)
+    return sorted(float(x) for x in rng.uniform(t0, t1, n))
+
+
+def reaction_time_s(rng: np.random.Generator) -> float:
+    """A driver's reaction to the tone: log-normal, median 0.9 s, 10 % above 1.3 s."""
+    return float(min(max(rng.lognormal(math.log(0.9), 0.29), 0.4), 3.0))
+
+
+@dataclass
+class _Schedule:
+    """What happens to whom and when, drawn once per task for both runs."""
+
+    events: list[tuple[float, int, str, float]]   # (t, tram index, kind, value)
+
+    @classmethod
+    def draw(cls, n: int, spec: TaskSpec) -> _Schedule:
+        rng = np.random.default_rng([spec.seed, 1])
+        out: list[tuple[float, int, str, float]] = []
+        h, f = spec.hazards, spec.faults
+        for i in range(n):
+            for kind, rate in (('sudden_stop', h.sudden_stop_per_h), ('inattentive', h.inattentive_per_h),
+                               ('runs_signal', h.runs_signal_per_h), ('gnss_outage', f.gnss_outage_per_h),
+                               ('multipath', f.multipath_per_h), ('slip', f.slip_per_h),
+                               ('crash', f.crash_per_h)):
+                for t in _poisson_times(rng, rate, spec.warmup_s, spec.duration_s):
+                    value = {'gnss_outage': rng.uniform(10.0, 60.0), 'multipath': rng.uniform(20.0, 50.0),
+                             'crash': rng.uniform(5.0, 20.0)}.get(kind, 0.0)
+                    out.append((round(t, 1), i, kind, float(value)))
+        out.sort()
+        return cls(out)
+
+
+class _Sensors:
+    """One tram's receiver, tachograph and IMU."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.phi = math.exp(-DT_S / 30.0)
+        self.bias = rng.normal(0.0, 2.0, 2)
+        self.outage_until = -math.inf
+        self.multipath_until = -math.inf
+        self.jump = np.zeros(2)
+        self.slip_until = -math.inf
+
+    def read(self, track_map: TrackMap, t: float, k: int, tid: str, s: float, direction: int,
+             v: float, a: float) -> tuple[tuple | None, float | None, float]:
+        self.bias = self.phi * self.bias + self.rng.normal(0.0, 2.0 * math.sqrt(1 - self.phi ** 2), 2)
+        fix = None
+        if t >= self.outage_until:
+            length = track_map.tracks[tid].length_m
+            x, y, _ = track_map.xy_at(tid, min(max(s - direction * ANTENNA_BEHIND_M, 0.0), length))
+            e = self.bias + self.rng.normal(0.0, 0.5, 2)
+            if t < self.multipath_until:
+                e = e + self.jump
+            lat, lon = track_map.to_latlon(x + e[0], y + e[1])
+            fix = (lat, lon, (4.0, 0.0, 4.0))
+        speed = None
+        if k % 5 == 0:
+            speed = 0.0 if v == 0.0 else max(v + self.rng.normal(0.0, 0.2), 0.0)
+            if t < self.slip_until:
+                speed += 3.0
+        return fix, speed, a + self.rng.normal(0.0, 0.3)
+
+
+def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
+             system: bool = True) -> TaskResult:
+    """One task's run: with the system (``system``) or without it (the counterfactual)."""
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+    chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
+    plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
+    traffic = Traffic(track_map, plans)
+    schedule = _Schedule.draw(len(plans), spec)
+    rng = np.random.default_rng([spec.seed, 2])
+    out = TaskResult(asdict(spec))
+    config = config or ChainConfig.from_file()
+    channel = Channel(track_map, np.random.default_rng([spec.seed, 3]))
+    chains: dict[int, TramChain] = {}
+    sensors: dict[int, _Sensors] = {}
+    down_until: dict[int, float] = {}
+    level = [0] * len(plans)
+    distracted_until = [-math.inf] * len(plans)
+    pending: list[tuple[int, bytes, np.ndarray]] = []
+    ev = deque(schedule.events)
+    k = 0
+    sid = [p.station_id for p in plans]
+    while traffic.t < spec.duration_s - 1e-9:
+        t = traffic.t
+        scored = t >= spec.warmup_s
+        while ev and ev[0][0] <= t + 1e-9:
+            _, i, kind, value = ev.popleft()
+            if not traffic.present(i) or traffic.motion[i].crashed:
+                continue
+            m = traffic.motion[i]
+            if kind == 'sudden_stop' and m.v > 3.0:
+                traffic.emergency_stop(i, 2.5, stand_s=20.0)
+            elif kind == 'inattentive':
+                traffic.distract(i, t + spec.hazards.inattentive_s)
+            elif kind == 'runs_signal':
+                traffic.run_next_signal(i)
+            elif i in sensors and kind == 'gnss_outage':
+                sensors[i].outage_until = t + value
+            elif i in sensors and kind == 'multipath':
+                sensors[i].multipath_until = t + 1.0
+                sensors[i].jump = rng.normal(0.0, 1.0, 2) / math.sqrt(2.0) * value
+            elif i in sensors and kind == 'slip':
+                sensors[i].slip_until = t + 2.0
+            elif kind == 'crash' and system:
+                down_until[i] = t + value
+                chains.pop(i, None)
+            else:
+                continue
+            if kind in ('sudden_stop', 'inattentive', 'runs_signal') or system:
+                out.hazards.append(Event(t, sid[i], kind, value=value))
+        present = [i for i in range(len(plans)) if traffic.present(i)]
+        if scored:
+            out.tram_hours += len(present) * DT_S / 3600.0
+        if system:
+            # the CAMs sent last tick arrive now
+            if pending:
+                xy = np.array([track_map.xy_at(*traffic.place(i)[:2])[:2] for i in present])
+                lat_lon = np.array([track_map.to_latlon(*p) for p in xy])
+                for sender, data, where in pending:
+                    got, _, _ = channel.delivered(where[0], where[1], where[2], where[3], xy,
+                                                  lat_lon[:, 0], lat_lon[:, 1])
+                    for j, ok in zip(present, got, strict=True):
+                        if ok and j != sender and j in chains:
+                            chains[j].hear(t, data)
+                            out.cams_heard += 1
+                pending = []
+            for i in present:
+                m = traffic.motion[i]
+                if down_until.get(i, -math.inf) > t:
+                    continue
+                if i not in chains:
+                    tid, _, direction = traffic.place(i)
+                    chains[i] = TramChain(track_map, sid[i], config, tid, direction)
+                    sensors.setdefault(i, _Sensors(np.random.default_rng([spec.seed, 4, i])))
+                tid, s, direction = traffic.place(i)
+                fix, speed, accel = sensors[i].read(track_map, t, k, tid, s, direction, m.v, m.a)
+                est = chains[i].sense(t, fix, speed, accel)
+                data = chains[i].cam(t, est)
+                if data is not None:
+                    x, y, _ = track_map.xy_at(tid, s)
+                    lat, lon = track_map.to_latlon(x, y)
+                    pending.append((i, data, np.array([x, y, lat, lon])))
+                    out.cams_sent += 1
+                d = chains[i].judge(t, est)
+                if scored:
+                    out.decisions += 1
+                    out.degraded += not d.judged
+                if d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING:
+                    traffic.warn(i, reaction_time_s(rng))
+                    if scored:
+                        out.warnings.append(Event(t, sid[i], 'warning', detail=d.status))
+                elif d.level == LEVEL_CAUTION and level[i] < LEVEL_CAUTION and scored:
+                    out.cautions.append(Event(t, sid[i], 'caution', detail=d.status))
+                level[i] = d.level
+        n_before = len(traffic.collisions)
+        traffic.advance()
+        for c in traffic.collisions[n_before:]:
+            (out.collisions if system else out.collisions_without).append(
+                Event(c.t, sid[c.a], c.kind, sid[c.b], c.speed_mps))
+        k += 1
+    out.wall_s = time.perf_counter() - t_wall
+    out.cpu_s = time.process_time() - t_cpu
+    del distracted_until
+    return out

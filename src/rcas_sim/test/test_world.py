@@ -1,0 +1,41 @@
+"""A Monte Carlo task on the real Ostrava network (OSM, ODbL, from ../shared/data; skipped
+where it is absent): every tram's chain judges, CAMs cross the channel, hazards are drawn
+the same for the run with the system and the run without it."""
+
+from __future__ import annotations
+
+import pytest
+
+from rcas_common.paths import ostrava_map_path
+from rcas_common.track_map import load_map
+from rcas_sim.lines import city_lines
+from rcas_sim.world import Hazards, TaskSpec, run_task
+
+OSTRAVA = ostrava_map_path()
+pytestmark = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
+
+
+@pytest.fixture(scope='module')
+def ostrava():
+    track_map = load_map(OSTRAVA)
+    return track_map, city_lines(track_map)
+
+
+def test_two_lines_for_a_minute(ostrava):
+    track_map, lines = ostrava
+    spec = TaskSpec(seed=3, duration_s=60.0, warmup_s=20.0, refs=('1', '11'),
+                    hazards=Hazards(sudden_stop_per_h=30.0))
+    with_system = run_task(track_map, lines, spec)
+    without = run_task(track_map, lines, spec, system=False)
+    trams = with_system.tram_hours * 3600.0 / 40.0
+    assert 15 <= trams <= 30, trams
+    # every tram judges at 10 Hz once scored
+    assert with_system.decisions == pytest.approx(with_system.tram_hours * 3600.0 * 10.0, rel=0.02)
+    assert with_system.degraded / with_system.decisions < 0.05
+    # CAMs at 1-10 Hz per tram; two lines 8 min apart: a CAM reaches about one other tram
+    assert 1.0 <= with_system.cams_sent / (trams * 60.0) <= 10.0
+    assert 0.3 * with_system.cams_sent < with_system.cams_heard < 3.0 * with_system.cams_sent
+    # the same hazards in both runs, drawn from the seed
+    kinds = [(e.t, e.tram, e.kind) for e in with_system.hazards if e.kind == 'sudden_stop']
+    assert kinds and kinds == [(e.t, e.tram, e.kind) for e in without.hazards if e.kind == 'sudden_stop']
+    assert without.decisions == 0 and without.cams_sent == 0
