@@ -69,7 +69,7 @@ def test_ostrava_scenes_are_what_they_say():
     while f.t < s.duration_s:
         x, y, _ = track_map.xy_at(*f.place(0)[:2])
         for j in range(1, len(s.trams)):
-            if s.trams[j].present(f.t):
+            if f.present(j):
                 ox, oy, _ = track_map.xy_at(*f.place(j)[:2])
                 nearest[j] = min(nearest.get(j, math.inf), math.hypot(ox - x, oy - y))
         assert f.ahead(0)[1] == -1

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from rcas_bringup.bags import read_decoded
-from rcas_bringup.network_scenario import BUNDLED, route_path, simulate_network_run, write_network_bag
+from rcas_bringup.network_scenario import BUNDLED, ROUTE, route_path, simulate_network_run, write_network_bag
 from rcas_bringup.replay import replay_bag
 from rcas_common.paths import ostrava_map_path
 from rcas_common.ros import to_sec
@@ -29,7 +29,7 @@ pytestmark = pytest.mark.skipif(not ostrava_map_path().exists(),
 def replayed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('network')
     track_map = TrackMap.from_geojson_file(ostrava_map_path())
-    run = simulate_network_run(track_map, route_path(track_map), BUNDLED[0])
+    run = simulate_network_run(track_map, route_path(track_map, ROUTE), BUNDLED[0])
     bag = write_network_bag(track_map, run, tmp / 'route11')
     params = tmp / 'network.yaml'
     params.write_text(f"""/**:
@@ -109,7 +109,7 @@ def test_both_runs_scored_on_the_estimator_core(spec):
     from rcas_bringup.network_eval import score_run
 
     track_map = TrackMap.from_geojson_file(ostrava_map_path())
-    run = simulate_network_run(track_map, route_path(track_map), spec)
+    run = simulate_network_run(track_map, route_path(track_map, ROUTE), spec)
     sc = score_run(track_map, run, 'multi_hypothesis')
     paper = score_run(track_map, run, 'paper')
     print(f'seed {spec.seed}: RMS {sc.rms_m:.2f} m (paper rule {paper.rms_m:.2f} m), '

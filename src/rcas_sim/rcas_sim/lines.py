@@ -267,3 +267,21 @@ def city_lines(track_map: TrackMap, seed: int = 1, refs: tuple[str, ...] | None 
         limit, env = curvature_limits(track_map, route, line_speed_mps, cyclic)
         lines.append(Line(ref, route, cyclic, tuple(stops), limit, env))
     return lines
+
+
+def junctions(track_map: TrackMap, tol_m: float = 1.0) -> np.ndarray:
+    """Where three or more track ends meet (switches, merges, crossings): (x, y) per junction."""
+    ends = []
+    for t in track_map.tracks.values():
+        ends += [t.xy[0], t.xy[-1]]
+    pts = np.array(ends)
+    taken = np.zeros(len(pts), dtype=bool)
+    out = []
+    for k in range(len(pts)):
+        if taken[k]:
+            continue
+        near = np.hypot(*(pts - pts[k]).T) < tol_m
+        taken |= near
+        if near.sum() >= 3:
+            out.append(pts[near].mean(axis=0))
+    return np.array(out).reshape(-1, 2)

@@ -26,9 +26,10 @@ from rcas_sim.lines import Line, Route
 
 TRAM_LENGTH_M = 15.1
 LOOK_AHEAD_M = 400.0     # a driver sees (and the model follows) the tram ahead this far
-SIGNAL_M = 25.0          # a merge's signal stands this far before the merge point
+SIGNAL_M = 25.0          # a merge's signal stands this far before the merge point, at least:
+SIGNAL_CLEAR_M = 5.0     # ... and this far before the fouling point (where the tracks are 3.5 m apart)
 CLEAR_M = 20.0           # the merge is released when the rear is this far beyond it
-FOUL_M = 8.0             # the fouling zone: this far either side of the merge point
+FOUL_M = 8.0             # the fouling zone: at least this far either side of the merge point
 REQUEST_M = 150.0        # a tram asks for its merge when its front is this close to the point
 DT_S = 0.1
 
@@ -129,9 +130,20 @@ def merges_on(track_map: TrackMap, route: Route) -> list[tuple[float, Merge]]:
     return found
 
 
+def fouling_m(track_map: TrackMap, route: Route, d_merge: float, merge: Merge) -> float:
+    """How far before the merge point a tram on this path fouls the other approach (at
+    least FOUL_M): the map's fouling distance against every other track entering there."""
+    k = route.index(d_merge + 1e-6)
+    first = max(k - 2, 0)
+    legs = route.legs[first:k + 1]
+    own = route.legs[k - 1].track_id
+    others = [t for t, _ in track_map.predecessors(merge.track_id, merge.direction) if t != own]
+    return max([FOUL_M] + [track_map.fouling_distance_m(legs, d_merge - route.starts[first], t) for t in others])
+
+
 def in_a_merge(track_map: TrackMap, route: Route, d: float) -> bool:
     """Whether a front at path distance d is between a merge's signal and its release."""
-    return any(d_merge - SIGNAL_M <= d <= d_merge + CLEAR_M + TRAM_LENGTH_M
+    return any(d_merge - 2.0 * SIGNAL_M <= d <= d_merge + CLEAR_M + TRAM_LENGTH_M
                for d_merge, _ in merges_on(track_map, route))
 
 
@@ -148,7 +160,7 @@ class _Claim:
 @dataclass
 class Collision:
     t: float
-    a: int
+    a: int                 # rear: the tram that ran into the other
     b: int
     kind: str              # 'rear' (on the same path) or 'flank' (at a merge)
     speed_mps: float       # the closing speed
@@ -167,8 +179,10 @@ class Traffic:
         self._colliding: set[tuple[int, int]] = set()
         # each tram's merges: (path distance of the merge point, merge)
         self._merges: list[list[tuple[float, Merge]]] = []
+        self._foul: list[list[float]] = []   # per merge passage: the fouling distance before it
         for p in self.plans:
             self._merges.append(merges_on(track_map, p.route) if merges else [])
+            self._foul.append([fouling_m(track_map, p.route, d, mg) for d, mg in self._merges[-1]])
         self._next_merge = [0] * len(self.plans)   # merges before it are cleared and released
         self._claims: dict[Merge, _Claim] = {}
         self._index: dict[str, list[tuple[int, float, int, bool]]] = {}
@@ -244,6 +258,11 @@ class Traffic:
 
     # -- merges -------------------------------------------------------------------------------
 
+    def signal_at(self, i: int, k: int) -> float:
+        """Path distance of the signal of tram i's k-th merge: SIGNAL_M before the merge
+        point, or SIGNAL_CLEAR_M before its fouling point where that is farther back."""
+        return self._merges[i][k][0] - max(SIGNAL_M, self._foul[i][k] + SIGNAL_CLEAR_M)
+
     def _signal(self, i: int) -> float:
         """Path distance of the signal tram i must stop at (inf: none)."""
         p, m = self.plans[i], self.motion[i]
@@ -255,7 +274,7 @@ class Traffic:
                 break
             claim = self._claims.get(merge)
             if k != m.skip_merge and (claim is None or claim.holder != i):
-                return d_merge - SIGNAL_M
+                return self.signal_at(i, k)
         return math.inf
 
     def _work_merges(self) -> None:
@@ -392,16 +411,19 @@ class Traffic:
             if not self.present(i):
                 continue
             gap, j, v_lead = self.ahead(i)
-            if j >= 0 and gap < 0.0 and (min(i, j), max(i, j)) not in {(a, b) for a, b, _, _ in now}:
-                now.add((min(i, j), max(i, j), 'rear', abs(self.motion[i].v - v_lead)))
+            if j >= 0 and gap < 0.0 and not any({a, b} == {i, j} for a, b, _, _ in now):
+                # the faster ran into the other (overlapping, each sees the other ahead)
+                a, b = (i, j) if self.motion[i].v >= v_lead else (j, i)
+                now.add((a, b, 'rear', abs(self.motion[i].v - v_lead)))
         inside: dict[Merge, list[tuple[int, str]]] = {}
         for i in range(len(self.plans)):
             if not self.present(i):
                 continue
             d = self.motion[i].d
-            for d_merge, merge in self._merges[i][self._next_merge[i]:]:
+            for k in range(self._next_merge[i], len(self._merges[i])):
+                d_merge, merge = self._merges[i][k]
                 rel = d - d_merge
-                if rel <= -FOUL_M:
+                if rel <= -self._foul[i][k]:
                     break
                 if rel < FOUL_M + TRAM_LENGTH_M:
                     k = self.plans[i].route.index(d_merge - 1.0)
@@ -413,10 +435,10 @@ class Traffic:
                     if ta != tb:
                         now.add((min(a, b), max(a, b), 'flank', self.motion[a].v + self.motion[b].v))
         for a, b, kind, speed in now:
-            if (a, b) not in self._colliding:
+            if (min(a, b), max(a, b)) not in self._colliding:
                 self.collisions.append(Collision(self.t, a, b, kind, speed))
                 for i in (a, b):   # an accident: both stand where they are from now on
                     m = self.motion[i]
                     m.v = m.a = 0.0
                     m.crashed = True
-        self._colliding |= {(a, b) for a, b, _, _ in now}
+        self._colliding |= {(min(a, b), max(a, b)) for a, b, _, _ in now}

@@ -63,7 +63,7 @@ def test_an_inattentive_driver_runs_into_the_tram_ahead_unless_warned(depot):
              TramPlan(2, route, 100.0, driver=DRIVER, inattentive=True)]
     traffic = Traffic(depot, plans)
     run(traffic, 80.0)
-    assert [(c.a, c.b, c.kind) for c in traffic.collisions] == [(0, 1, 'rear')]
+    assert [(c.a, c.b, c.kind) for c in traffic.collisions] == [(1, 0, 'rear')]   # 1 ran into 0
     assert traffic.collisions[0].speed_mps == pytest.approx(10.0, abs=0.2)
     # warned 60 m short at 10 m/s: 1 s to react, then 1.3 m/s^2 stops it in 38 m + 10 m
     warned = Traffic(depot, plans)
@@ -95,8 +95,8 @@ def test_a_merge_is_given_to_one_tram_at_a_time(net):
     a_cleared = b_entered = math.inf
     while traffic.t < 90.0:
         traffic.advance()
-        for i, d_m in enumerate((d_a, d_b)):
-            if traffic.motion[i].v == 0.0 and abs(traffic.motion[i].d - (d_m - SIGNAL_M)) < 2.0:
+        for i in range(2):
+            if traffic.motion[i].v == 0.0 and abs(traffic.motion[i].d - traffic.signal_at(i, 0)) < 2.0:
                 waited[i] += 0.1
         if traffic.motion[0].d - TRAM_LENGTH_M > d_a + CLEAR_M:
             a_cleared = min(a_cleared, traffic.t)
@@ -105,6 +105,8 @@ def test_a_merge_is_given_to_one_tram_at_a_time(net):
     assert traffic.collisions == []
     assert waited[0] == 0.0 and waited[1] > 1.0, waited   # the first to ask goes first, the other waits
     assert a_cleared < b_entered < 60.0, (a_cleared, b_entered)   # until the first has cleared
+    # the signal stands before the fouling point (SIGNAL_M at least)
+    assert d_b - traffic.signal_at(1, 0) >= SIGNAL_M
 
 
 def test_a_tram_running_its_signal_meets_the_other_in_the_merge(net):
