@@ -28,10 +28,12 @@ if [ "$(cat "$STAMP" 2>/dev/null || true)" != "$WANT" ]; then
 fi
 
 # 2b. system tools from Debian: tshark (dissects our pcaps, an independent judge of the
-#     wire format), iproute2 (network namespaces for the two-tram radio test)
+#     wire format), iproute2 (network namespaces for the two-tram radio test), chromium
+#     (renders the assessment's HTML report headless in its test)
 need_apt=()
 command -v tshark >/dev/null 2>&1 || need_apt+=(tshark)
 command -v ip >/dev/null 2>&1 || need_apt+=(iproute2)
+command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 if [ "${#need_apt[@]}" -gt 0 ]; then
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo -n"

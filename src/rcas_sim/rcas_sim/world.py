@@ -36,11 +36,14 @@ from rcas_common.track_map import TrackMap
 from rcas_sim.chain import ChainConfig, TramChain
 from rcas_sim.channel import DELAY_S, Channel
 from rcas_sim.city import Timetable, city_plans
-from rcas_sim.lines import Line
+from rcas_sim.lines import Line, junctions
 from rcas_sim.traffic import DT_S, Traffic
 
 WARNED_DECEL_MPS2 = 1.3
 ANTENNA_BEHIND_M = 2.0
+JUNCTION_M = 150.0        # decisions and events this close to a junction are counted at it
+REACTION_TIME_S = 1.0     # t_r of the last moment a warning could still come (the decision's)
+HISTORY_S = 120.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,8 @@ class Event:
     other: int = 0
     value: float = math.nan
     detail: str = ''
+    junction: int = -1  # the junction within JUNCTION_M where it happened (-1: none)
+    extra: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -91,7 +96,9 @@ class TaskResult:
     collisions: list[Event] = field(default_factory=list)          # with the system
     collisions_without: list[Event] = field(default_factory=list)  # the same hazards, no system
     hazards: list[Event] = field(default_factory=list)
-    conflicts: list[dict] = field(default_factory=list)
+    conflicts: list[dict] = field(default_factory=list)   # run without: each collision, its last moment
+    junction_decisions: dict[int, int] = field(default_factory=dict)
+    junction_degraded: dict[int, int] = field(default_factory=dict)
     cams_sent: int = 0
     cams_heard: int = 0
     wall_s: float = 0.0
@@ -164,6 +171,21 @@ class _Sensors:
         return fix, speed, a + self.rng.normal(0.0, 0.3)
 
 
+def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float,
+                reaction_time_s: float = REACTION_TIME_S, decel_mps2: float = WARNED_DECEL_MPS2) -> float:
+    """The latest moment tram i's driver, warned then, braking after reaction_time_s at the
+    full service notch, would still have stopped short of tram j (which it ran into at its
+    position ``d_j_end``), from the run without the system; NaN when never in the history."""
+    d_j = {round(t, 1): d for t, d, _, _, _ in history.get(j, ())}
+    for t, _, v, gap, ahead in reversed(history.get(i, ())):
+        if ahead != j or round(t, 1) not in d_j or not math.isfinite(gap):
+            continue
+        room = gap + (d_j_end - d_j[round(t, 1)])
+        if room >= v * reaction_time_s + v * v / (2.0 * decel_mps2):
+            return float(t)
+    return math.nan
+
+
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
              system: bool = True) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual)."""
@@ -180,11 +202,20 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     sensors: dict[int, _Sensors] = {}
     down_until: dict[int, float] = {}
     level = [0] * len(plans)
-    distracted_until = [-math.inf] * len(plans)
     pending: list[tuple[int, bytes, np.ndarray]] = []
     ev = deque(schedule.events)
     k = 0
     sid = [p.station_id for p in plans]
+    index_of = {x: i for i, x in enumerate(sid)}
+    nodes = junctions(track_map)
+    history: dict[int, deque] = {}     # run without: (t, d, v, gap, tram ahead) of the last HISTORY_S
+
+    def junction_of(x: float, y: float) -> int:
+        if not len(nodes):
+            return -1
+        dist = np.hypot(nodes[:, 0] - x, nodes[:, 1] - y)
+        j = int(np.argmin(dist))
+        return j if dist[j] < JUNCTION_M else -1
     while traffic.t < spec.duration_s - 1e-9:
         t = traffic.t
         scored = t >= spec.warmup_s
@@ -247,23 +278,50 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                     pending.append((i, data, np.array([x, y, lat, lon])))
                     out.cams_sent += 1
                 d = chains[i].judge(t, est)
+                x, y, _ = track_map.xy_at(tid, s)
+                node = junction_of(x, y)
                 if scored:
                     out.decisions += 1
                     out.degraded += not d.judged
+                    out.junction_decisions[node] = out.junction_decisions.get(node, 0) + 1
+                    if not d.judged:
+                        out.junction_degraded[node] = out.junction_degraded.get(node, 0) + 1
+                rising = (d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING) or \
+                    (d.level == LEVEL_CAUTION and level[i] < LEVEL_CAUTION)
                 if d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING:
                     traffic.warn(i, reaction_time_s(rng))
-                    if scored:
-                        out.warnings.append(Event(t, sid[i], 'warning', detail=d.status))
-                elif d.level == LEVEL_CAUTION and level[i] < LEVEL_CAUTION and scored:
-                    out.cautions.append(Event(t, sid[i], 'caution', detail=d.status))
+                if rising and scored:
+                    gap, j, _ = traffic.ahead(i)
+                    # what the decision judged against the truth: its type and other tram, my
+                    # estimate's track, the other's (its CAM's) track against where they are
+                    o = index_of.get(d.other_station_id, -1)
+                    o_est = chains[o].estimator.estimate(t) if o in chains else None
+                    extra = dict(type=d.collision_type, judged_other=d.other_station_id,
+                                 judged_gap_m=d.gap_m, speed_mps=m.v,
+                                 my_track_ok=est is not None and est.track_id == tid,
+                                 other_track_ok=(o_est is not None and o >= 0
+                                                 and o_est.track_id == traffic.place(o)[0]))
+                    (out.warnings if d.level == LEVEL_WARNING else out.cautions).append(Event(
+                        t, sid[i], 'warning' if d.level == LEVEL_WARNING else 'caution',
+                        sid[j] if j >= 0 else 0, gap, d.status, node, extra))
                 level[i] = d.level
+        if not system:
+            for i in present:
+                gap, j, _ = traffic.ahead(i)
+                m = traffic.motion[i]
+                history.setdefault(i, deque(maxlen=int(HISTORY_S / DT_S))).append((t, m.d, m.v, gap, j))
         n_before = len(traffic.collisions)
         traffic.advance()
         for c in traffic.collisions[n_before:]:
-            (out.collisions if system else out.collisions_without).append(
-                Event(c.t, sid[c.a], c.kind, sid[c.b], c.speed_mps))
+            tid, s, _ = traffic.place(c.a)
+            x, y, _ = track_map.xy_at(tid, s)
+            e = Event(c.t, sid[c.a], c.kind, sid[c.b], c.speed_mps, junction=junction_of(x, y))
+            (out.collisions if system else out.collisions_without).append(e)
+            if not system and c.t >= spec.warmup_s:
+                out.conflicts.append(dict(t=c.t, tram=sid[c.a], other=sid[c.b], kind=c.kind,
+                                          speed_mps=c.speed_mps, junction=e.junction,
+                                          last_moment_s=last_moment(history, c.a, c.b, traffic.motion[c.b].d)))
         k += 1
     out.wall_s = time.perf_counter() - t_wall
     out.cpu_s = time.process_time() - t_cpu
-    del distracted_until
     return out

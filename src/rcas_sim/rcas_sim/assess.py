@@ -1,0 +1,303 @@
+"""The reliability assessment: the city-scale Monte Carlo as tasks on Dask, one table, one report.
+
+    ./rcas assess --tram-hours 1000 [--workers 2 | --scheduler tcp://HOST:8786] [--out out/assess]
+
+Each task (:func:`rcas_sim.world.run_task`) is the whole city for ``--task-s`` seconds with
+its own seed: run without the system (where would the hazards have led?) and with it
+(every tram's chain judging, warned drivers braking). Tasks run on a Dask LocalCluster of
+``--workers`` processes, or on the scheduler given; each finished task is written to
+``OUT/tasks/task_SEED.json`` at once, and a task whose file is there is not run again (a
+sweep stopped half-way resumes). The merged results are ``OUT/tasks.csv``,
+``OUT/conflicts.csv`` and ``OUT/alerts.csv``; the report is ``OUT/report.html``.
+
+Scored per conflict (a collision in the run without the system): was the tram that ran
+into the other warned before it, how long before the last moment its driver could still
+have stopped (braking t_r = 1 s after the warning at the full service notch), and did it
+collide all the same. A WARNING or CAUTION is a nuisance when the tram is in no conflict
+within the minute after it and no hazard struck it or the tram ahead in the minute before.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rcas_sim.metrics import Rate, Share, binomial_share, poisson_rate
+from rcas_sim.world import Faults, Hazards, TaskSpec, run_task
+
+CONFLICT_WINDOW_S = 60.0   # a warning this long before a conflict is its warning
+HAZARD_WINDOW_S = 60.0     # a hazard this long before an alert explains it
+HAZARDS = ('sudden_stop', 'inattentive', 'runs_signal')
+
+
+@lru_cache(maxsize=1)
+def _network() -> tuple[Any, list]:
+    """The map and its lines, once per worker process."""
+    from rcas_common.paths import ostrava_map_path
+    from rcas_common.track_map import load_map
+    from rcas_sim.lines import city_lines
+
+    track_map = load_map(ostrava_map_path())
+    return track_map, city_lines(track_map)
+
+
+def run_pair(spec: TaskSpec) -> dict[str, Any]:
+    """One task, both runs, scored: what a worker returns (plain values)."""
+    track_map, lines = _network()
+    without = run_task(track_map, lines, spec, system=False)
+    with_system = run_task(track_map, lines, spec, system=True)
+    return score(spec, with_system, without)
+
+
+def _hazards_of(hazards: list, station: int, t0: float, t1: float) -> list[str]:
+    return [h.kind for h in hazards if h.tram == station and t0 <= h.t <= t1 and h.kind in HAZARDS]
+
+
+def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
+    """The task's conflicts matched with the run with the system, its alerts classified."""
+    hazards = with_system.hazards
+    conflicts = []
+    for c in without.conflicts:
+        pair = {c['tram'], c['other']}
+        alerted = [w for w in with_system.warnings if c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5
+                   and (w.tram == c['tram'] or (c['kind'] == 'flank' and w.tram == c['other']))]
+        t_w = alerted[0].t if alerted else math.nan
+        collided = any({e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S
+                       for e in with_system.collisions)
+        lead = c['last_moment_s'] - t_w if c['kind'] == 'rear' else math.nan
+        causes = (_hazards_of(hazards, c['tram'], c['t'] - spec.hazards.inattentive_s - 10.0, c['t'])
+                  + _hazards_of(hazards, c['other'], c['t'] - HAZARD_WINDOW_S, c['t']))
+        cls = next((h for h in HAZARDS if h in causes), 'traffic')
+        missed = collided or not alerted or (math.isfinite(lead) and lead < 0.0)
+        conflicts.append(dict(seed=spec.seed, t=c['t'], tram=c['tram'], other=c['other'], kind=c['kind'],
+                              scenario=cls, junction=c['junction'], speed_mps=c['speed_mps'],
+                              warned_at=t_w, last_moment=c['last_moment_s'], lead_s=lead,
+                              collided=collided, missed=missed))
+    alerts = []
+    for e in with_system.warnings + with_system.cautions:
+        in_conflict = any(e.tram in (c['tram'], c['other']) and e.t - 5.0 <= c['t'] <= e.t + CONFLICT_WINDOW_S
+                          for c in without.conflicts)
+        near_hazard = bool(_hazards_of(hazards, e.tram, e.t - HAZARD_WINDOW_S, e.t)
+                           or (e.other and _hazards_of(hazards, e.other, e.t - HAZARD_WINDOW_S, e.t))
+                           or _hazards_of(hazards, e.tram, e.t - spec.hazards.inattentive_s, e.t))
+        alerts.append(dict(seed=spec.seed, t=e.t, tram=e.tram, level=e.kind, other=e.other, gap_m=e.value,
+                           status=e.detail, junction=e.junction,
+                           cause='conflict' if in_conflict else 'hazard' if near_hazard else 'nuisance',
+                           **e.extra))
+    return dict(
+        spec=asdict(spec), tram_hours=with_system.tram_hours, decisions=with_system.decisions,
+        degraded=with_system.degraded, cams_sent=with_system.cams_sent, cams_heard=with_system.cams_heard,
+        collisions_with=len(with_system.collisions), collisions_without=len(without.collisions),
+        hazards=dict(Counter(h.kind for h in hazards)), conflicts=conflicts, alerts=alerts,
+        junction_decisions={str(k): v for k, v in with_system.junction_decisions.items()},
+        junction_degraded={str(k): v for k, v in with_system.junction_degraded.items()},
+        cpu_s=with_system.cpu_s + without.cpu_s, wall_s=with_system.wall_s + without.wall_s)
+
+
+# -- planning and running ----------------------------------------------------------------
+
+def trams_in_city(headway_s: float, refs: tuple[str, ...] = ()) -> int:
+    from rcas_sim.city import Timetable, city_plans
+
+    track_map, lines = _network()
+    lines = [ln for ln in lines if not refs or ln.ref in refs]
+    return len(city_plans(track_map, lines, Timetable(headway_s, 600.0), 0))
+
+
+def plan(tram_hours: float, task_s: float, warmup_s: float, headway_s: float, seed: int,
+         hazards: Hazards = Hazards(), faults: Faults = Faults(), refs: tuple[str, ...] = ()) -> list[TaskSpec]:
+    """Enough tasks of task_s for the tram-hours asked (the last may overshoot), seeds in a row."""
+    per_task = trams_in_city(headway_s, refs) * (task_s - warmup_s) / 3600.0
+    n = max(int(math.ceil(tram_hours / per_task)), 1)
+    return [TaskSpec(seed=seed + k, duration_s=task_s, warmup_s=warmup_s, headway_s=headway_s,
+                     hazards=hazards, faults=faults, refs=refs) for k in range(n)]
+
+
+def _bar(done: int, total: int, hours: float, started: float) -> str:
+    width = 30
+    filled = int(width * done / max(total, 1))
+    rate = done / max(time.monotonic() - started, 1e-9)
+    left = (total - done) / rate if rate > 0 else math.inf
+    eta = f'{left / 60:.1f} min left' if math.isfinite(left) else ''
+    return f'[{"#" * filled}{"." * (width - filled)}] {done}/{total} tasks, {hours:.1f} tram-h {eta}'
+
+
+def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | None = None,
+        quiet: bool = False) -> list[dict[str, Any]]:
+    """Run the tasks not yet done (their files), on Dask; every result, in seed order."""
+    from distributed import Client, LocalCluster, as_completed
+
+    tasks = out / 'tasks'
+    tasks.mkdir(parents=True, exist_ok=True)
+    done = {s.seed: tasks / f'task_{s.seed}.json' for s in specs}
+    todo = [s for s in specs if not done[s.seed].exists()]
+    if not quiet:
+        print(f'{len(specs)} tasks, {len(specs) - len(todo)} already done in {tasks}', flush=True)
+    if todo:
+        cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                      processes=True, dashboard_address=None)
+        with Client(scheduler or cluster) as client:
+            futures = client.map(run_pair, todo, pure=False)
+            started, n, hours = time.monotonic(), len(specs) - len(todo), 0.0
+            for fut in as_completed(futures):
+                result = fut.result()
+                path = done[result['spec']['seed']]
+                tmp = path.with_suffix('.tmp')
+                tmp.write_text(json.dumps(result))
+                tmp.replace(path)
+                n += 1
+                hours += result['tram_hours']
+                if not quiet:
+                    print('\r' + _bar(n, len(specs), hours, started), end='', flush=True)
+            if not quiet:
+                print(flush=True)
+        if cluster is not None:
+            cluster.close()
+    return [json.loads(done[s.seed].read_text()) for s in sorted(specs, key=lambda s: s.seed)]
+
+
+# -- the merged table -------------------------------------------------------------------------
+
+@dataclass
+class Summary:
+    tasks: int
+    tram_hours: float
+    cpu_s: float
+    conflicts: int
+    missed: Share
+    collisions_with: Rate
+    collisions_without: Rate
+    warnings_nuisance: Rate
+    cautions_nuisance: Rate
+    warnings_all: Rate
+    degraded: Share
+    leads_s: list[float]
+    by_scenario: dict[str, dict[str, Any]] = field(default_factory=dict)
+    by_junction: dict[int, dict[str, Any]] = field(default_factory=dict)
+
+
+def summarize(rows: list[dict[str, Any]]) -> Summary:
+    hours = sum(r['tram_hours'] for r in rows)
+    conflicts = [c for r in rows for c in r['conflicts']]
+    alerts = [a for r in rows for a in r['alerts']]
+    leads = sorted(c['lead_s'] for c in conflicts if c['lead_s'] is not None and math.isfinite(c['lead_s']))
+    by_scenario: dict[str, dict[str, Any]] = {}
+    for name in HAZARDS + ('traffic',):
+        cs = [c for c in conflicts if c['scenario'] == name]
+        ls = [c['lead_s'] for c in cs if math.isfinite(c['lead_s'])]
+        by_scenario[name] = dict(conflicts=len(cs), missed=binomial_share(sum(c['missed'] for c in cs), len(cs)),
+                                 lead_median_s=float(np.median(ls)) if ls else math.nan,
+                                 hazards=sum(r['hazards'].get(name, 0) for r in rows))
+    by_junction: dict[int, dict[str, Any]] = {}
+    for r in rows:
+        for k, n in r['junction_decisions'].items():
+            j = by_junction.setdefault(int(k), dict(decisions=0, degraded=0, nuisance=0))
+            j['decisions'] += n
+            j['degraded'] += r['junction_degraded'].get(k, 0)
+    for a in alerts:
+        if a['cause'] == 'nuisance':
+            by_junction.setdefault(a['junction'], dict(decisions=0, degraded=0, nuisance=0))['nuisance'] += 1
+    return Summary(
+        len(rows), hours, sum(r['cpu_s'] for r in rows), len(conflicts),
+        binomial_share(sum(c['missed'] for c in conflicts), len(conflicts)),
+        poisson_rate(sum(r['collisions_with'] for r in rows), hours),
+        poisson_rate(sum(r['collisions_without'] for r in rows), hours),
+        poisson_rate(sum(a['cause'] == 'nuisance' and a['level'] == 'warning' for a in alerts), hours),
+        poisson_rate(sum(a['cause'] == 'nuisance' and a['level'] == 'caution' for a in alerts), hours),
+        poisson_rate(sum(a['level'] == 'warning' for a in alerts), hours),
+        binomial_share(sum(r['degraded'] for r in rows), sum(r['decisions'] for r in rows)),
+        leads, by_scenario, by_junction)
+
+
+def table(s: Summary) -> str:
+    def ci(x: Rate | Share) -> str:
+        return f'{x.value:.4g} [{x.low:.3g}, {x.high:.3g}]'
+
+    q = np.percentile(s.leads_s, [5, 50, 95]) if s.leads_s else [math.nan] * 3
+    lines = [
+        f'{s.tasks} tasks, {s.tram_hours:.1f} tram-hours, {s.cpu_s:.0f} s of CPU '
+        f'({s.tram_hours / max(s.cpu_s, 1e-9):.4f} tram-hours per core-second)',
+        '| metric | value [95 % interval] |', '|---|---|',
+        f'| conflicts (collisions without the system) | {s.conflicts} |',
+        f'| missed warnings | {s.missed.count} of {s.missed.trials}: {ci(s.missed)}; one-sided 95 % upper bound '
+        f'{s.missed.upper_one_sided:.3g} |',
+        f'| warning lead before the last moment, 5 / 50 / 95 % [s] | {q[0]:.1f} / {q[1]:.1f} / {q[2]:.1f} |',
+        f'| collisions per tram-hour, with the system | {ci(s.collisions_with)} ({s.collisions_with.count}) |',
+        f'| collisions per tram-hour, without it | {ci(s.collisions_without)} ({s.collisions_without.count}) |',
+        f'| nuisance WARNINGs per tram-hour | {ci(s.warnings_nuisance)} ({s.warnings_nuisance.count}) |',
+        f'| nuisance CAUTIONs per tram-hour | {ci(s.cautions_nuisance)} ({s.cautions_nuisance.count}) |',
+        f'| every WARNING per tram-hour | {ci(s.warnings_all)} ({s.warnings_all.count}) |',
+        f'| degraded share of the decisions | {ci(s.degraded)} |',
+        '', '| scenario | hazards injected | conflicts | missed [95 %] | lead median [s] |', '|---|---|---|---|---|']
+    for name, d in s.by_scenario.items():
+        m = d['missed']
+        lines.append(f'| {name} | {d["hazards"]} | {d["conflicts"]} | {m.count} [{m.low:.2g}, {m.high:.2g}] | '
+                     f'{d["lead_median_s"]:.1f} |')
+    return '\n'.join(lines)
+
+
+def write_csv(rows: list[dict[str, Any]], out: Path) -> None:
+    def dump(name: str, records: list[dict[str, Any]]) -> None:
+        with (out / name).open('w', newline='') as f:
+            if not records:
+                f.write('')
+                return
+            w = csv.DictWriter(f, fieldnames=list(records[0]))
+            w.writeheader()
+            w.writerows(records)
+    dump('tasks.csv', [dict(seed=r['spec']['seed'], tram_hours=r['tram_hours'], decisions=r['decisions'],
+                            degraded=r['degraded'], conflicts=len(r['conflicts']),
+                            collisions_with=r['collisions_with'], collisions_without=r['collisions_without'],
+                            warnings=sum(a['level'] == 'warning' for a in r['alerts']),
+                            cautions=sum(a['level'] == 'caution' for a in r['alerts']),
+                            cams_sent=r['cams_sent'], cams_heard=r['cams_heard'], cpu_s=r['cpu_s'])
+                       for r in rows])
+    dump('conflicts.csv', [c for r in rows for c in r['conflicts']])
+    dump('alerts.csv', [a for r in rows for a in r['alerts']])
+
+
+def main(args: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--tram-hours', type=float, default=20.0)
+    parser.add_argument('--workers', type=int, default=2, help='LocalCluster worker processes')
+    parser.add_argument('--scheduler', default=None, help='a running Dask scheduler (tcp://HOST:8786) instead')
+    parser.add_argument('--out', type=Path, default=Path('out/assess'))
+    parser.add_argument('--task-s', type=float, default=600.0, help='simulated seconds of the city per task')
+    parser.add_argument('--warmup-s', type=float, default=60.0)
+    parser.add_argument('--headway-s', type=float, default=480.0)
+    parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--lines', default='', help='only these lines (comma-separated refs; default: all)')
+    ns = parser.parse_args(args)
+    from rcas_common.paths import ostrava_map_path
+
+    if not ostrava_map_path().exists():
+        print(f'the Ostrava map is not at {ostrava_map_path()}', file=sys.stderr)
+        return 1
+    refs = tuple(r for r in ns.lines.split(',') if r)
+    specs = plan(ns.tram_hours, ns.task_s, ns.warmup_s, ns.headway_s, ns.seed, refs=refs)
+    t0 = time.monotonic()
+    rows = run(specs, ns.out, ns.workers, ns.scheduler)
+    wall = time.monotonic() - t0
+    s = summarize(rows)
+    write_csv(rows, ns.out)
+    from rcas_sim.report import write_report
+
+    report = write_report(s, rows, ns.out)
+    print(table(s))
+    print(f'wall time {wall:.0f} s for the tasks run now; CSV in {ns.out}; report {report}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

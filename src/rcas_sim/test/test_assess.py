@@ -1,0 +1,51 @@
+"""The assessment end to end on a small sweep: Dask tasks, a resumed sweep, the merged
+table, the CSV files and the report rendered by headless Chromium (OSM data from
+../shared/data; skipped where it is absent, and the browser part where Chromium is)."""
+
+from __future__ import annotations
+
+import csv
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from rcas_common.paths import ostrava_map_path
+from rcas_sim import assess
+
+OSTRAVA = ostrava_map_path()
+pytestmark = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
+CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
+
+
+def test_a_small_sweep_on_dask_resumes_and_reports(tmp_path):
+    specs = assess.plan(0.3, task_s=50.0, warmup_s=20.0, headway_s=480.0, seed=11, refs=('1', '11'))
+    assert [s.seed for s in specs] == [11, 12]
+    rows = assess.run(specs, tmp_path, workers=2, quiet=True)
+    assert [r['spec']['seed'] for r in rows] == [11, 12]
+    files = sorted(p.name for p in (tmp_path / 'tasks').iterdir())
+    assert files == ['task_11.json', 'task_12.json']
+    # resumed: nothing is run again, the same numbers come back
+    stamp = (tmp_path / 'tasks' / 'task_11.json').stat().st_mtime_ns
+    again = assess.run(specs, tmp_path, workers=1, quiet=True)
+    assert again == rows and (tmp_path / 'tasks' / 'task_11.json').stat().st_mtime_ns == stamp
+    s = assess.summarize(rows)
+    assert s.tram_hours == pytest.approx(sum(r['tram_hours'] for r in rows))
+    assert 0.2 < s.tram_hours < 0.6
+    assert s.degraded.trials == sum(r['decisions'] for r in rows) > 1000
+    assert s.warnings_all.count == sum(a['level'] == 'warning' for r in rows for a in r['alerts'])
+    assessed = assess.table(s)
+    assert 'missed warnings' in assessed and 'tram-hours per core-second' in assessed
+    assess.write_csv(rows, tmp_path)
+    with (tmp_path / 'tasks.csv').open() as f:
+        assert [int(r['seed']) for r in csv.DictReader(f)] == [11, 12]
+    from rcas_sim.report import write_report
+
+    report = write_report(s, rows, tmp_path)
+    assert report.stat().st_size > 20_000
+    if CHROMIUM is None:
+        pytest.skip('no Chromium here: the report was written, not rendered')
+    dom = subprocess.run([CHROMIUM, '--headless', '--no-sandbox', '--disable-gpu', '--virtual-time-budget=10000',
+                          '--dump-dom', report.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    assert re.search(r'data-figures-rendered="3"', dom), dom[-500:]
