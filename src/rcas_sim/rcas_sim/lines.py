@@ -18,6 +18,7 @@ speed. A driver keeps below the envelope of these limits braked to at ``ENVELOPE
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -51,7 +52,7 @@ class Route:
 
     def index(self, d: float) -> int:
         """The leg that path distance ``d`` falls on."""
-        return max(int(np.searchsorted(self.starts, d, side='right')) - 1, 0)
+        return max(bisect.bisect_right(self.starts, d) - 1, 0)
 
     def place(self, d: float) -> tuple[str, float, int]:
         i = self.index(d)
