@@ -12,8 +12,8 @@ sweep stopped half-way resumes). The merged results are ``OUT/tasks.csv``,
 
 Scored per conflict (a collision in the run without the system): was the tram that ran
 into the other warned before it, how long before the last moment its driver could still
-have stopped (braking t_r = 1 s after the warning at the full service notch), and did it
-collide all the same. A WARNING or CAUTION is a nuisance when the tram is in no conflict
+have stopped (braking t_r = 1 s after the warning as the braking model predicts, which is
+what eq. 3 assumes), and did it collide all the same. A WARNING or CAUTION is a nuisance when the tram is in no conflict
 within the minute after it and no hazard struck it or the tram ahead in the minute before.
 """
 
@@ -56,7 +56,7 @@ def run_pair(spec: TaskSpec) -> dict[str, Any]:
     """One task, both runs, scored: what a worker returns (plain values)."""
     track_map, lines = _network()
     without = run_task(track_map, lines, spec, system=False)
-    with_system = run_task(track_map, lines, spec, system=True)
+    with_system = run_task(track_map, lines, spec, system=True, given=without.applied)
     return score(spec, with_system, without)
 
 
@@ -98,8 +98,9 @@ def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
     return dict(
         spec=asdict(spec), tram_hours=with_system.tram_hours, decisions=with_system.decisions,
         degraded=with_system.degraded, cams_sent=with_system.cams_sent, cams_heard=with_system.cams_heard,
-        collisions_with=len(with_system.collisions), collisions_without=len(without.collisions),
-        hazards=dict(Counter(h.kind for h in hazards)), conflicts=conflicts, alerts=alerts,
+        collisions_with=len(with_system.collisions), collisions_without=len(without.collisions_without),
+        hazards=dict(Counter(h.kind for h in hazards)), opportunities=without.opportunities,
+        conflicts=conflicts, alerts=alerts,
         junction_decisions={str(k): v for k, v in with_system.junction_decisions.items()},
         junction_degraded={str(k): v for k, v in with_system.junction_degraded.items()},
         cpu_s=with_system.cpu_s + without.cpu_s, wall_s=with_system.wall_s + without.wall_s)
@@ -148,7 +149,11 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
         cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1,
                                                       processes=True, dashboard_address=None)
         with Client(scheduler or cluster) as client:
-            futures = client.map(run_pair, todo, pure=False)
+            # by its module's name (run as __main__, a function would be pickled by value and
+            # a scheduler started by hand could not read it)
+            from rcas_sim import assess as module
+
+            futures = client.map(module.run_pair, todo, pure=False)
             started, n, hours = time.monotonic(), len(specs) - len(todo), 0.0
             for fut in as_completed(futures):
                 result = fut.result()

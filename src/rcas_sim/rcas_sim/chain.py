@@ -186,13 +186,19 @@ class TramChain:
         return d
 
     def _braking(self, v0: float) -> tuple[float, np.ndarray, np.ndarray]:
-        hit = _BRAKING.get((id(self.config), v0))
-        if hit is None:
-            traj = predict_braking(v0, self.config.tram, self.config.adhesion, GradeProfile.constant(0.0), 0.0,
-                                   sample_dt=self.config.output_step_s)
-            hit = (traj.stopping_distance_m, np.asarray(traj.t), np.asarray(traj.s))
-            _BRAKING[(id(self.config), v0)] = hit
-        return hit
+        return braking(self.config, v0)
 
 
 _BRAKING: dict[tuple[int, float], tuple[float, np.ndarray, np.ndarray]] = {}
+
+
+def braking(config: ChainConfig, v0: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """The braking model's prediction from v0 (flat track, zero initial torque, as the braking
+    node by default): (stopping distance, t, s), remembered per configuration and speed."""
+    hit = _BRAKING.get((id(config), v0))
+    if hit is None:
+        traj = predict_braking(v0, config.tram, config.adhesion, GradeProfile.constant(0.0), 0.0,
+                               sample_dt=config.output_step_s)
+        hit = (traj.stopping_distance_m, np.asarray(traj.t), np.asarray(traj.s))
+        _BRAKING[(id(config), v0)] = hit
+    return hit

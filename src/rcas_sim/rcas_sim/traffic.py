@@ -100,6 +100,7 @@ class Motion:
     stop: int = 0                    # index of the next stop to serve
     dwell_until: float = -math.inf
     brake_until_stop_at: float = math.inf   # obeying a warning: brakes from then to standstill
+    warned_decel_mps2: float = 1.3   # ... at this rate
     emergency_mps2: float = 0.0      # stopping suddenly at this rate (0: not)
     gone: bool = False               # left the map at the end of its path
     entered: bool = False            # on the map (from its departure, once its start is clear)
@@ -263,6 +264,11 @@ class Traffic:
         point, or SIGNAL_CLEAR_M before its fouling point where that is farther back."""
         return self._merges[i][k][0] - max(SIGNAL_M, self._foul[i][k] + SIGNAL_CLEAR_M)
 
+    def signal_ahead(self, i: int) -> float | None:
+        """Path distance of a signal at danger tram i is to stop at (None: none ahead)."""
+        at = self._signal(i)
+        return at if math.isfinite(at) else None
+
     def _signal(self, i: int) -> float:
         """Path distance of the signal tram i must stop at (inf: none)."""
         p, m = self.plans[i], self.motion[i]
@@ -337,7 +343,7 @@ class Traffic:
             return -m.v / DT_S if m.v > 0 else 0.0
         if self.t >= m.brake_until_stop_at:
             if m.v > 0.0:
-                return -1.3     # obeying the warning: the service brake's full notch
+                return -m.warned_decel_mps2     # obeying the warning
             m.brake_until_stop_at = math.inf
         target, behind_standing = self._target(i)
         if target <= 0.05:
@@ -372,10 +378,11 @@ class Traffic:
         """Tram i's driver does not stop at the signal of the next merge on its path."""
         self.motion[i].skip_merge = self._next_merge[i]
 
-    def warn(self, i: int, reaction_time_s: float) -> None:
+    def warn(self, i: int, reaction_time_s: float, decel_mps2: float = 1.3) -> None:
         """Tram i's driver heard a WARNING: brakes to a standstill after his reaction time."""
         m = self.motion[i]
         m.brake_until_stop_at = min(m.brake_until_stop_at, self.t + reaction_time_s)
+        m.warned_decel_mps2 = decel_mps2
         m.warned = True
 
     def advance(self, dt: float = DT_S) -> None:

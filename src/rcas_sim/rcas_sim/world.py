@@ -19,7 +19,9 @@ Faults: GNSS outages (10-60 s), multipath jumps (20-50 m for 1 s), tachograph sl
 meanwhile it neither sends CAMs nor judges), per tram-hour. Sensors: GNSS 10 Hz with an
 error correlated over 30 s (Gauss-Markov, 2 m per axis, plus 0.5 m white), tachograph 2 Hz
 (0.2 m/s), IMU 10 Hz (0.3 m/s^2). Drivers react to a WARNING after a log-normal reaction
-time (median 0.9 s, 10 % above 1.3 s), then brake at the full service notch (1.3 m/s^2).
+time (median 0.9 s, 10 % above 1.3 s), then brake as the decision assumes they do: the
+tram type's braking (the braking model's stopping distance at that speed, as a constant
+deceleration).
 """
 
 from __future__ import annotations
@@ -33,13 +35,12 @@ import numpy as np
 
 from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
 from rcas_common.track_map import TrackMap
-from rcas_sim.chain import ChainConfig, TramChain
+from rcas_sim.chain import ChainConfig, TramChain, braking as chain_braking
 from rcas_sim.channel import DELAY_S, Channel
 from rcas_sim.city import Timetable, city_plans
 from rcas_sim.lines import Line, junctions
 from rcas_sim.traffic import DT_S, Traffic
 
-WARNED_DECEL_MPS2 = 1.3
 ANTENNA_BEHIND_M = 2.0
 JUNCTION_M = 150.0        # decisions and events this close to a junction are counted at it
 REACTION_TIME_S = 1.0     # t_r of the last moment a warning could still come (the decision's)
@@ -48,10 +49,22 @@ HISTORY_S = 120.0
 
 @dataclass(frozen=True)
 class Hazards:
-    sudden_stop_per_h: float = 0.5
-    inattentive_per_h: float = 0.5
+    """What goes wrong with drivers: at moments that invite it, and at random ones.
+
+    Per opportunity (the share of them in which it happens): a tram drawing up behind a
+    slower one (at more than 5 m/s, 3 m/s faster, within 150 m) whose driver does not brake
+    for it; a tram followed within 80 m (both above 5 m/s) that stops suddenly; a tram
+    approaching a merge held by another (within 100 m of its signal) that runs the signal.
+    Per tram-hour: the same at random moments.
+    """
+
+    inattentive_per_approach: float = 0.05
+    sudden_stop_per_followed: float = 0.05
+    runs_signal_per_red: float = 0.05
+    sudden_stop_per_h: float = 0.0
+    inattentive_per_h: float = 0.0
     inattentive_s: float = 120.0
-    runs_signal_per_h: float = 0.2
+    runs_signal_per_h: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -101,6 +114,8 @@ class TaskResult:
     junction_degraded: dict[int, int] = field(default_factory=dict)
     cams_sent: int = 0
     cams_heard: int = 0
+    opportunities: dict[str, int] = field(default_factory=dict)
+    applied: list[tuple[float, int, str, float]] = field(default_factory=list)   # hazards at opportunities
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
@@ -171,24 +186,29 @@ class _Sensors:
         return fix, speed, a + self.rng.normal(0.0, 0.3)
 
 
-def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float,
-                reaction_time_s: float = REACTION_TIME_S, decel_mps2: float = WARNED_DECEL_MPS2) -> float:
-    """The latest moment tram i's driver, warned then, braking after reaction_time_s at the
-    full service notch, would still have stopped short of tram j (which it ran into at its
-    position ``d_j_end``), from the run without the system; NaN when never in the history."""
+def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopping_m,
+                reaction_time_s: float = REACTION_TIME_S) -> float:
+    """The latest moment tram i's driver, warned then, braking after reaction_time_s as the
+    braking model says (``stopping_m(v)``), would still have stopped short of tram j (which
+    it ran into at its position ``d_j_end``), from the run without the system; NaN when
+    never in the history."""
     d_j = {round(t, 1): d for t, d, _, _, _ in history.get(j, ())}
     for t, _, v, gap, ahead in reversed(history.get(i, ())):
         if ahead != j or round(t, 1) not in d_j or not math.isfinite(gap):
             continue
         room = gap + (d_j_end - d_j[round(t, 1)])
-        if room >= v * reaction_time_s + v * v / (2.0 * decel_mps2):
+        if room >= v * reaction_time_s + stopping_m(v):
             return float(t)
     return math.nan
 
 
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
-             system: bool = True) -> TaskResult:
-    """One task's run: with the system (``system``) or without it (the counterfactual)."""
+             system: bool = True, given: list[tuple[float, int, str, float]] | None = None) -> TaskResult:
+    """One task's run: with the system (``system``) or without it (the counterfactual).
+
+    The run without finds the opportunities for hazards and draws them (``applied``); the
+    run with the system is given those (``given``), at the same moments to the same trams,
+    so both meet the same hazards however the warnings change the traffic afterwards."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -197,18 +217,33 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     rng = np.random.default_rng([spec.seed, 2])
     out = TaskResult(asdict(spec))
     config = config or ChainConfig.from_file()
+
+    def stopping_m(v: float) -> float:
+        """The braking model's stopping distance at v (the decision's d_br)."""
+        return chain_braking(config, round(v, 1))[0] if v > 0.05 else 0.0
     channel = Channel(track_map, np.random.default_rng([spec.seed, 3]))
     chains: dict[int, TramChain] = {}
     sensors: dict[int, _Sensors] = {}
     down_until: dict[int, float] = {}
     level = [0] * len(plans)
     pending: list[tuple[int, bytes, np.ndarray]] = []
-    ev = deque(schedule.events)
+    ev = deque(sorted(schedule.events + list(given or ())))
     k = 0
     sid = [p.station_id for p in plans]
     index_of = {x: i for i, x in enumerate(sid)}
     nodes = junctions(track_map)
     history: dict[int, deque] = {}     # run without: (t, d, v, gap, tram ahead) of the last HISTORY_S
+    approaching: set[int] = set()
+    followed: set[int] = set()
+    at_red: set[int] = set()
+    h_rng = np.random.default_rng([spec.seed, 5])
+
+    def opportunity(kind: str, i: int, share: float) -> None:
+        out.opportunities[kind] = out.opportunities.get(kind, 0) + 1
+        if h_rng.random() < share:
+            # applied next tick, in this run as in the run with the system
+            ev.appendleft((round(traffic.t + DT_S, 1), i, kind, 0.0))
+            out.applied.append((round(traffic.t + DT_S, 1), i, kind, 0.0))
 
     def junction_of(x: float, y: float) -> int:
         if not len(nodes):
@@ -289,7 +324,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 rising = (d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING) or \
                     (d.level == LEVEL_CAUTION and level[i] < LEVEL_CAUTION)
                 if d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING:
-                    traffic.warn(i, reaction_time_s(rng))
+                    v_w = max(m.v, 0.1)
+                    traffic.warn(i, reaction_time_s(rng), v_w * v_w / (2.0 * max(stopping_m(v_w), 0.1)))
                 if rising and scored:
                     gap, j, _ = traffic.ahead(i)
                     # what the decision judged against the truth: its type and other tram, my
@@ -306,10 +342,36 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         sid[j] if j >= 0 else 0, gap, d.status, node, extra))
                 level[i] = d.level
         if not system:
+            followed_now = set()
             for i in present:
-                gap, j, _ = traffic.ahead(i)
+                gap, j, v_lead = traffic.ahead(i)
                 m = traffic.motion[i]
                 history.setdefault(i, deque(maxlen=int(HISTORY_S / DT_S))).append((t, m.d, m.v, gap, j))
+                if not scored or m.crashed:
+                    continue
+                h = spec.hazards
+                # drawing up behind a slower tram
+                if m.v > 5.0 and v_lead < m.v - 3.0 and gap < 150.0:
+                    if i not in approaching:
+                        approaching.add(i)
+                        opportunity('inattentive', i, h.inattentive_per_approach)
+                elif gap > 200.0 or m.v < 1.0:
+                    approaching.discard(i)
+                # followed closely at speed: the one ahead
+                if j >= 0 and gap < 80.0 and m.v > 5.0 and traffic.motion[j].v > 5.0:
+                    followed_now.add(j)
+                    if j not in followed:
+                        followed.add(j)
+                        opportunity('sudden_stop', j, h.sudden_stop_per_followed)
+                # at a red signal
+                signal = traffic.signal_ahead(i)
+                if signal is not None and signal - m.d < 100.0 and m.v > 3.0:
+                    if i not in at_red:
+                        at_red.add(i)
+                        opportunity('runs_signal', i, h.runs_signal_per_red)
+                elif signal is None:
+                    at_red.discard(i)
+            followed &= followed_now
         n_before = len(traffic.collisions)
         traffic.advance()
         for c in traffic.collisions[n_before:]:
@@ -320,7 +382,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
             if not system and c.t >= spec.warmup_s:
                 out.conflicts.append(dict(t=c.t, tram=sid[c.a], other=sid[c.b], kind=c.kind,
                                           speed_mps=c.speed_mps, junction=e.junction,
-                                          last_moment_s=last_moment(history, c.a, c.b, traffic.motion[c.b].d)))
+                                          last_moment_s=last_moment(history, c.a, c.b, traffic.motion[c.b].d,
+                                                                    stopping_m)))
         k += 1
     out.wall_s = time.perf_counter() - t_wall
     out.cpu_s = time.process_time() - t_cpu
