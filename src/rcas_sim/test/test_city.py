@@ -10,19 +10,13 @@ import pytest
 from pyproj import Transformer
 
 from rcas_common.paths import ostrava_map_path
-from rcas_common.track_map import Leg, TrackMap, load_map
+from rcas_common.track_map import Leg, TrackMap
 from rcas_sim.city import Timetable, city_plans
-from rcas_sim.lines import LATERAL_MPS2, LINE_SPEED_MPS, Route, city_lines, curvature_limits
+from rcas_sim.lines import LATERAL_MPS2, LINE_SPEED_MPS, Route, curvature_limits
 from rcas_sim.traffic import Traffic
 
 OSTRAVA = ostrava_map_path()
 needs_ostrava = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
-
-
-@pytest.fixture(scope='module')
-def ostrava():
-    track_map = load_map(OSTRAVA)
-    return track_map, city_lines(track_map)
 
 
 def test_a_curve_of_60_m_radius_is_driven_at_sqrt_a_r():

@@ -7,18 +7,10 @@ from __future__ import annotations
 import pytest
 
 from rcas_common.paths import ostrava_map_path
-from rcas_common.track_map import load_map
-from rcas_sim.lines import city_lines
 from rcas_sim.world import Hazards, TaskSpec, run_task
 
 OSTRAVA = ostrava_map_path()
 pytestmark = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
-
-
-@pytest.fixture(scope='module')
-def ostrava():
-    track_map = load_map(OSTRAVA)
-    return track_map, city_lines(track_map)
 
 
 def test_two_lines_for_a_minute(ostrava):
