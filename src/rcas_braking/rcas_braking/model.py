@@ -203,6 +203,16 @@ def _grade_force(tram: TramType, grade: float) -> float:
     return tram.mass_kg * G * grade / math.sqrt(1.0 + grade * grade)
 
 
+STANDING_SIGMAS = 3.0   # a speed this many sigma of the estimate below zero is standing
+
+
+def braking_start_speed(speed_mps: float, speed_std_mps: float) -> float:
+    """The speed a prediction starts from: an estimate dipping below 0 at standstill, within
+    its noise (STANDING_SIGMAS sigma, at least 0.5 m/s), is a standing tram, not a question
+    the model cannot answer; anything else is the estimate as it is."""
+    return 0.0 if -max(0.5, STANDING_SIGMAS * speed_std_mps) < speed_mps < 0.0 else speed_mps
+
+
 def _check_speed(v0: float, tram: TramType) -> None:
     if not math.isfinite(v0) or v0 < 0.0:
         raise BrakingError(f'initial speed must be a finite speed >= 0 m/s, got {v0}')

@@ -22,6 +22,7 @@ from rcas_braking.model import (
     BrakingError,
     GradeProfile,
     TramType,
+    braking_start_speed,
     predict_braking,
     torque_from_motion,
     upper_stopping_distance,
@@ -37,8 +38,6 @@ INITIAL_TORQUE_MODES = ('zero', 'from_acceleration')
 def default_tram_type_file() -> Path:
     return share_file('rcas_braking', 'config/varioLF.yaml')
 
-
-STANDING_SIGMAS = 3.0   # a speed this many sigma of the estimate below zero is standing
 
 class BrakingNode(ros.GuardedNode):
     def __init__(self, **kwargs) -> None:
@@ -130,10 +129,8 @@ class BrakingNode(ros.GuardedNode):
             self.pub.publish(out)
             return
         try:
-            # The estimate dips below 0 at standstill: within its noise (3 sigma, at least
-            # 0.5 m/s) that is a standing tram, not a question the model cannot answer.
             speed_std = math.sqrt(max(state.covariance[4], 0.0)) if math.isfinite(state.covariance[4]) else 0.0
-            v0 = 0.0 if -max(0.5, STANDING_SIGMAS * speed_std) < state.speed_mps < 0.0 else state.speed_mps
+            v0 = braking_start_speed(state.speed_mps, speed_std)
             profile = self.grade_profile(state)
             torque0 = 0.0
             if self.torque_mode == 'from_acceleration' and math.isfinite(state.acceleration_mps2):

@@ -36,6 +36,7 @@ from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
 from rcas_common import ros
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
 from rcas_sim.lines import Route, route_path
+from rcas_sim.readings import TramSensors
 from rcas_sim.traffic import TRAM_LENGTH_M, Driver, Traffic, TramPlan
 from rcas_v2x_bridge.its import CamGenState, Kinematics, cam_due
 
@@ -141,10 +142,8 @@ def run_scene(track_map: TrackMap, scene: Scene, *, seed: int = 7, bag: Path | N
     while fleet.t < scene.trams[0].depart_s - 1e-9 and scene.trams[0].enters_at_departure:
         fleet.advance()     # the trams before mine: my day starts when I leave the terminus
     end_s = fleet.t + scene.duration_s
-    rng = np.random.default_rng(seed)
     # my receiver: the same error model as the others'
-    phi = math.exp(-0.1 / gnss_tau_s)
-    bias = rng.normal(0.0, gnss_std_m, 2)
+    mine = TramSensors(np.random.default_rng(seed), gnss_std_m, gnss_tau_s, GNSS_WHITE_M)
     out = DailyResult(scene.name, scene.duration_s / 3600.0)
     inputs: list[tuple[str, int, Any]] = []
     with graph_loop(namespace, None, overrides, bag is not None, station_id) as loop:
@@ -154,15 +153,11 @@ def run_scene(track_map: TrackMap, scene: Scene, *, seed: int = 7, bag: Path | N
             ns = int(round(t_unix * 1e9))
             me = fleet.motion[0]
             tid, s, direction = fleet.place(0)
-            bias = phi * bias + rng.normal(0.0, gnss_std_m * math.sqrt(1.0 - phi * phi), 2)
-            x, y, _ = track_map.xy_at(tid, s - direction * 2.0)   # the antenna, 2 m behind the front
-            ex, ey = bias + rng.normal(0.0, GNSS_WHITE_M, 2)
-            lat, lon = track_map.to_latlon(x + ex, y + ey)
+            (lat, lon), speed, accel = mine.read(track_map, fleet.t, k, tid, s, direction, me.v, me.a)
             msgs: list[tuple[str, int, Any]] = [
                 (f'{namespace}/gnss/fix', ns, sensors.gnss_fix(t_unix, lat, lon, gnss_std_m)),
-                (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, me.a + rng.normal(0.0, 0.3), 0.3))]
-            if k % 5 == 0:
-                speed = 0.0 if me.v == 0.0 else max(me.v + rng.normal(0.0, 0.2), 0.0)
+                (f'{namespace}/imu/data', ns, sensors.imu_accel(t_unix, accel, 0.3))]
+            if speed is not None:
                 msgs.append((f'{namespace}/tacho/twist', ns, sensors.tacho_speed(t_unix, speed)))
             for sid, clat, clon, heading, v, a in fleet.cams():
                 msgs.append((ros.RADIO_FRAME_TOPIC, ns + 1_000_000, sensors.cam_frame(sensors.tram_cam(

@@ -119,6 +119,18 @@ def latch_from_params(p: Mapping[str, Any]) -> WarningLatch:
     return WarningLatch(p.get('warning_hold_s', 2.0), p.get('release_margin_m', 3.0))
 
 
+UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
+UNKNOWN_SPEED_STD_MPS = 0.5
+
+
+def cam_sigmas(position_confidence_m: float, speed_confidence_mps: float) -> tuple[float, float]:
+    """1-sigma position and speed of a CAM from its 95 % confidences (unavailable: a plain
+    GNSS receiver's)."""
+    pos = position_confidence_m / 2 if math.isfinite(position_confidence_m) else UNKNOWN_POSITION_STD_M
+    speed = speed_confidence_mps / 2 if math.isfinite(speed_confidence_mps) else UNKNOWN_SPEED_STD_MPS
+    return pos, speed
+
+
 @dataclass(frozen=True)
 class Own:
     """My state, as the estimator published it."""

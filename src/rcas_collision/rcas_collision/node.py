@@ -32,6 +32,7 @@ from rcas_collision.decision import (
     Own,
     RecentAcceleration,
     announced_braking,
+    cam_sigmas,
     config_from_params,
     decide,
     latch_from_params,
@@ -42,8 +43,6 @@ from rcas_common.track_map import MAX_TRAM_SPEED_MPS, OFF_TRACK_M, default_map_p
 from rcas_msgs.msg import BrakingPrediction, BridgeHealth, Cam, CollisionWarning, Denm, DenmRequest, TramState
 
 
-UNKNOWN_POSITION_STD_M = 2.5   # a CAM without position confidence: a 5 m (95 %) receiver
-UNKNOWN_SPEED_STD_MPS = 0.5
 LATE_CAM_S = 0.5
 
 
@@ -166,9 +165,7 @@ class CollisionNode(ros.GuardedNode):
             self.judge(state, pred)
 
     def on_cam(self, cam: Cam) -> None:
-        # CAM confidences are 95 % bounds (2 sigma); unavailable: a plain GNSS receiver's.
-        pos_std = cam.position_confidence_m / 2 if math.isfinite(cam.position_confidence_m) else UNKNOWN_POSITION_STD_M
-        speed_std = cam.speed_confidence_mps / 2 if math.isfinite(cam.speed_confidence_mps) else UNKNOWN_SPEED_STD_MPS
+        pos_std, speed_std = cam_sigmas(cam.position_confidence_m, cam.speed_confidence_mps)
         age = self.get_clock().now().nanoseconds * 1e-9 - ros.to_sec(cam.header.stamp)
         if age > LATE_CAM_S:
             # generation to here: radio, bridge and this node's queue (a full channel)

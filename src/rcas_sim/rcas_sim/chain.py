@@ -27,13 +27,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rcas_braking.model import DRY, Adhesion, BrakingError, GradeProfile, TramType, predict_braking
+from rcas_braking.model import DRY, Adhesion, BrakingError, GradeProfile, TramType, braking_start_speed, predict_braking
 from rcas_collision.decision import (
     Decision,
     DecisionConfig,
     Other,
     Own,
     RecentAcceleration,
+    cam_sigmas,
     config_from_params,
     decide,
     latch_from_params,
@@ -47,7 +48,6 @@ from rcas_v2x_bridge.cam_codec import CamFields, CodecError, decode_cam, encode_
 from rcas_v2x_bridge.its import CamGenState, Kinematics, cam_due, generation_delta_time, generation_time_from_delta
 
 STATION_TYPE_TRAM = 11     # ETSI StationType: tram
-STANDING_SIGMAS = 3.0      # the braking node's: a speed this many sigma below zero stands
 
 
 def tram_params_file() -> Path:
@@ -152,8 +152,7 @@ class TramChain:
             return
         if f.station_id == self.station_id:
             return
-        pos_std = f.position_confidence_m / 2 if math.isfinite(f.position_confidence_m) else 5.0
-        speed_std = f.speed_confidence_mps / 2 if math.isfinite(f.speed_confidence_mps) else 1.0
+        pos_std, speed_std = cam_sigmas(f.position_confidence_m, f.speed_confidence_mps)
         self.others[f.station_id] = Other(
             f.station_id, generation_time_from_delta(f.generation_delta_time, t), f.latitude_deg,
             f.longitude_deg, f.heading_deg, f.speed_mps, f.vehicle_length_m, f.longitudinal_acceleration_mps2,
@@ -174,7 +173,7 @@ class TramChain:
                   tuple((a.track_id, a.s_m, a.direction, a.probability) for a in est.alternatives))
         valid, d_br, t_br, s_br = False, math.nan, None, None
         if est.valid:
-            v0 = 0.0 if -max(0.5, STANDING_SIGMAS * speed_std) < est.speed_mps < 0.0 else est.speed_mps
+            v0 = braking_start_speed(est.speed_mps, speed_std)
             try:
                 d_br, t_br, s_br = self._braking(round(v0, 2))
                 valid = True

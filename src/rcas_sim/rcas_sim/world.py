@@ -39,9 +39,10 @@ from rcas_sim.chain import ChainConfig, TramChain, braking as chain_braking
 from rcas_sim.channel import DELAY_S, Channel
 from rcas_sim.city import Timetable, city_plans
 from rcas_sim.lines import Line, junctions
+from rcas_sim.readings import TramSensors
 from rcas_sim.traffic import DT_S, Traffic
 
-ANTENNA_BEHIND_M = 2.0
+FIX_COV = (4.0, 0.0, 4.0)   # what the receivers report: 2 m per axis
 JUNCTION_M = 150.0        # decisions and events this close to a junction are counted at it
 REACTION_TIME_S = 1.0     # t_r of the last moment a warning could still come (the decision's)
 HISTORY_S = 120.0
@@ -154,38 +155,6 @@ class _Schedule:
         return cls(out)
 
 
-class _Sensors:
-    """One tram's receiver, tachograph and IMU."""
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        self.rng = rng
-        self.phi = math.exp(-DT_S / 30.0)
-        self.bias = rng.normal(0.0, 2.0, 2)
-        self.outage_until = -math.inf
-        self.multipath_until = -math.inf
-        self.jump = np.zeros(2)
-        self.slip_until = -math.inf
-
-    def read(self, track_map: TrackMap, t: float, k: int, tid: str, s: float, direction: int,
-             v: float, a: float) -> tuple[tuple | None, float | None, float]:
-        self.bias = self.phi * self.bias + self.rng.normal(0.0, 2.0 * math.sqrt(1 - self.phi ** 2), 2)
-        fix = None
-        if t >= self.outage_until:
-            length = track_map.tracks[tid].length_m
-            x, y, _ = track_map.xy_at(tid, min(max(s - direction * ANTENNA_BEHIND_M, 0.0), length))
-            e = self.bias + self.rng.normal(0.0, 0.5, 2)
-            if t < self.multipath_until:
-                e = e + self.jump
-            lat, lon = track_map.to_latlon(x + e[0], y + e[1])
-            fix = (lat, lon, (4.0, 0.0, 4.0))
-        speed = None
-        if k % 5 == 0:
-            speed = 0.0 if v == 0.0 else max(v + self.rng.normal(0.0, 0.2), 0.0)
-            if t < self.slip_until:
-                speed += 3.0
-        return fix, speed, a + self.rng.normal(0.0, 0.3)
-
-
 def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopping_m,
                 reaction_time_s: float = REACTION_TIME_S) -> float:
     """The latest moment tram i's driver, warned then, braking after reaction_time_s as the
@@ -223,7 +192,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
         return chain_braking(config, round(v, 1))[0] if v > 0.05 else 0.0
     channel = Channel(track_map, np.random.default_rng([spec.seed, 3]))
     chains: dict[int, TramChain] = {}
-    sensors: dict[int, _Sensors] = {}
+    sensors: dict[int, TramSensors] = {}
     down_until: dict[int, float] = {}
     level = [0] * len(plans)
     pending: list[tuple[int, bytes, np.ndarray]] = []
@@ -302,10 +271,10 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 if i not in chains:
                     tid, _, direction = traffic.place(i)
                     chains[i] = TramChain(track_map, sid[i], config, tid, direction)
-                    sensors.setdefault(i, _Sensors(np.random.default_rng([spec.seed, 4, i])))
+                    sensors.setdefault(i, TramSensors(np.random.default_rng([spec.seed, 4, i])))
                 tid, s, direction = traffic.place(i)
                 fix, speed, accel = sensors[i].read(track_map, t, k, tid, s, direction, m.v, m.a)
-                est = chains[i].sense(t, fix, speed, accel)
+                est = chains[i].sense(t, None if fix is None else (*fix, FIX_COV), speed, accel)
                 data = chains[i].cam(t, est)
                 if data is not None:
                     x, y, _ = track_map.xy_at(tid, s)
