@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from rcas_common.checks import require
-from rcas_common.track_map import MAX_TRAM_SPEED_MPS, TrackMap, heading_difference_deg
+from rcas_common.track_map import MAX_TRAM_SPEED_MPS, Leg, Projection, TrackMap, heading_difference_deg
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
 TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON, TYPE_FLANK = 0, 1, 2, 3
@@ -213,7 +213,7 @@ def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: floa
     """+1 / -1: the other drives towards increasing / decreasing s of that track; 0: unknown."""
     if not math.isfinite(other.heading_deg):
         return 0
-    track_heading = track_map.point_at(track_id, s_m).heading_deg
+    track_heading = track_map.heading_at(track_id, s_m)
     return 1 if heading_difference_deg(other.heading_deg, track_heading) <= 90.0 else -1
 
 
@@ -252,8 +252,65 @@ def stale_widening_m(other: Other, rel: int, travel_m: float, age_s: float, conf
     return most
 
 
+_ITS_PATHS: dict[tuple, tuple[tuple[Leg, ...], ...]] = {}
+
+
+def _its_paths(track_map: TrackMap, track_id: str, s_m: float, direction: int,
+               reach_m: float) -> tuple[tuple[Leg, ...], ...]:
+    """The other's paths ahead of its CAM's position, remembered: a CAM is judged at every
+    decision tick until the next one comes (1-10 Hz against 10 Hz), by every tram that
+    hears it."""
+    key = (track_map.digest, track_id, s_m, direction, reach_m)
+    hit = _ITS_PATHS.get(key)
+    if hit is None:
+        if len(_ITS_PATHS) >= 4096:   # bounded: old positions do not come back
+            _ITS_PATHS.clear()
+        hit = _ITS_PATHS[key] = tuple(tuple(p) for p in track_map.paths_ahead(track_id, s_m, direction, reach_m))
+    return hit
+
+
+_LOCATED: dict[tuple, tuple[tuple[Projection, int], ...]] = {}
+
+
+def _located(other: Other, track_map: TrackMap, radius_m: float) -> tuple[tuple[Projection, int], ...]:
+    """The tracks near the other's CAM position and its direction on each, remembered as
+    :func:`_its_paths` is."""
+    key = (track_map.digest, other.latitude_deg, other.longitude_deg, other.heading_deg, radius_m)
+    hit = _LOCATED.get(key)
+    if hit is None:
+        if len(_LOCATED) >= 4096:
+            _LOCATED.clear()
+        hit = _LOCATED[key] = tuple(
+            (proj, _other_direction(other, track_map, proj.track_id, proj.s_m))
+            for proj in track_map.nearby_latlon(other.latitude_deg, other.longitude_deg, radius_m))
+    return hit
+
+
+@dataclass(frozen=True)
+class Ahead:
+    """My paths ahead, indexed by track once per tick for every tram judged against them."""
+
+    paths: tuple[tuple[Leg, ...], ...]
+    legs: Mapping[str, tuple[tuple[float, Leg], ...]]     # per track: (distance to it, leg), path by path
+    first: Mapping[str, tuple[float, Leg, tuple[Leg, ...]]]   # per track: its first leg and path
+
+    @classmethod
+    def of(cls, paths: list[list[Leg]] | tuple[tuple[Leg, ...], ...]) -> Ahead:
+        legs: dict[str, list[tuple[float, Leg]]] = {}
+        first: dict[str, tuple[float, Leg, tuple[Leg, ...]]] = {}
+        frozen = tuple(tuple(p) for p in paths)
+        for path in frozen:
+            d0 = 0.0
+            for leg in path:
+                # a path holds a track once (paths_ahead makes no loops)
+                legs.setdefault(leg.track_id, []).append((d0, leg))
+                first.setdefault(leg.track_id, (d0, leg, path))
+                d0 += leg.length_m
+        return cls(frozen, {k: tuple(v) for k, v in legs.items()}, first)
+
+
 def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
-          horizon_m: float = 400.0, paths: list | None = None) -> Placed | None:
+          horizon_m: float = 400.0, paths: list | Ahead | None = None) -> Placed | None:
     """Where the other tram is relative to me on the track graph, or None when it cannot matter.
 
     It matters when it stands or drives on one of my paths ahead (rear-end if it
@@ -261,60 +318,52 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
     joins one of mine ahead (flank, at a merging switch). A tram on a parallel
     or crossing track that shares no path with mine never matters.
     """
-    candidates = track_map.nearby_latlon(other.latitude_deg, other.longitude_deg, config.max_lateral_m)
+    candidates = _located(other, track_map, config.max_lateral_m)
     if not candidates:
         return None
     age = max(own.t - other.t, 0.0)
     if paths is None:
         paths = track_map.paths_ahead(own.track_id, own.s_m, own.direction, horizon_m)
+    ahead = paths if isinstance(paths, Ahead) else Ahead.of(paths)
+    # Propagate from the CAM's generation time to now: at its speed, or braking to a stop
+    # when its CAM says it decelerates.
+    a_o = min(other.accel_mps2, 0.0) if math.isfinite(other.accel_mps2) else 0.0
+    v_now = max(other.speed_mps + a_o * age, 0.0)
+    travel = (other.speed_mps * age + 0.5 * a_o * age * age if v_now > 0.0 else
+              (other.speed_mps ** 2 / (-2.0 * a_o) if a_o < 0.0 else other.speed_mps * age))
     best: Placed | None = None
-    for proj in candidates:
-        other_dir = _other_direction(other, track_map, proj.track_id, proj.s_m)
-        for path in paths:
-            d0 = 0.0
-            for leg in path:
-                lo, hi = min(leg.s_from, leg.s_to), max(leg.s_from, leg.s_to)
-                if leg.track_id == proj.track_id and lo - 1e-6 <= proj.s_m <= hi + 1e-6:
-                    at = d0 + abs(proj.s_m - leg.s_from)  # its reported front, along my path
-                    # Propagate from the CAM's generation time to now: at its speed, or
-                    # braking to a stop when its CAM says it decelerates.
-                    a_o = min(other.accel_mps2, 0.0) if math.isfinite(other.accel_mps2) else 0.0
-                    v_now = max(other.speed_mps + a_o * age, 0.0)
-                    travel = (other.speed_mps * age + 0.5 * a_o * age * age if v_now > 0.0 else
-                              (other.speed_mps ** 2 / (-2.0 * a_o) if a_o < 0.0 else other.speed_mps * age))
-                    if other_dir == 0:
-                        rel, speed = 0, 0.0
-                    else:
-                        rel = 1 if other_dir == leg.direction else -1  # +1: drives my way
-                        speed = rel * v_now
-                        at += rel * travel
-                    # a stale CAM: stay on the safe side of what it can have done since
-                    widened = stale_widening_m(other, rel, travel, age, config)
-                    ends = (at - other.length_m, at) if rel > 0 else (at, at + other.length_m) \
-                        if rel < 0 else (at - other.length_m, at)
-                    near = min(ends) - widened
-                    if max(ends) < 0.0:
-                        break  # behind me on this path
-                    kind = TYPE_HEAD_ON if rel < 0 else TYPE_REAR_END
-                    cand = Placed(other.station_id, near, speed, kind, other_length_m=other.length_m,
-                                  widened_m=widened, other_accel_mps2=min(other.accel_mps2, 0.0)
-                                  if math.isfinite(other.accel_mps2) else 0.0)
-                    if best is None or cand.gap_m < best.gap_m:
-                        best = cand
-                    break
-                d0 += leg.length_m
+    for proj, other_dir in candidates:
+        for d0, leg in ahead.legs.get(proj.track_id, ()):
+            lo, hi = min(leg.s_from, leg.s_to), max(leg.s_from, leg.s_to)
+            if not lo - 1e-6 <= proj.s_m <= hi + 1e-6:
+                continue
+            at = d0 + abs(proj.s_m - leg.s_from)  # its reported front, along my path
+            if other_dir == 0:
+                rel, speed = 0, 0.0
+            else:
+                rel = 1 if other_dir == leg.direction else -1  # +1: drives my way
+                speed = rel * v_now
+                at += rel * travel
+            # a stale CAM: stay on the safe side of what it can have done since
+            widened = stale_widening_m(other, rel, travel, age, config)
+            ends = (at - other.length_m, at) if rel > 0 else (at, at + other.length_m) \
+                if rel < 0 else (at - other.length_m, at)
+            near = min(ends) - widened
+            if max(ends) < 0.0:
+                continue  # behind me on this path
+            kind = TYPE_HEAD_ON if rel < 0 else TYPE_REAR_END
+            cand = Placed(other.station_id, near, speed, kind, other_length_m=other.length_m,
+                          widened_m=widened, other_accel_mps2=min(other.accel_mps2, 0.0)
+                          if math.isfinite(other.accel_mps2) else 0.0)
+            if best is None or cand.gap_m < best.gap_m:
+                best = cand
         if best is not None or other_dir == 0 or other.speed_mps < 0.1:
             continue
         # Flank: does a path of its own join one of mine ahead?
-        my_tracks = {}
-        for path in paths:
-            d0 = 0.0
-            for leg in path:
-                my_tracks.setdefault(leg.track_id, (d0, leg, path))
-                d0 += leg.length_m
+        my_tracks = ahead.first
         reach = other.speed_mps * 20.0 + 50.0
         widened = stale_widening_m(other, -1, other.speed_mps * age, age, config)   # towards the merge
-        for its_path in track_map.paths_ahead(proj.track_id, proj.s_m, other_dir, reach):
+        for its_path in _its_paths(track_map, proj.track_id, proj.s_m, other_dir, reach):
             d_other = 0.0
             for k, leg in enumerate(its_path):
                 if leg.track_id in my_tracks and leg.track_id != proj.track_id:
@@ -521,7 +570,7 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     placed: list[Placed] = []
     for tid, s, direction, _ in places:
         here = replace(own, track_id=tid, s_m=s, direction=direction)
-        paths = track_map.paths_ahead(tid, s, direction, horizon)  # once per tick and place
+        paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
         placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh) if p is not None]
         lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
                          and place(o, here, track_map, config, horizon, paths) is not None]

@@ -294,6 +294,12 @@ class PointGrid:
 
     def nearest_distance(self, x: float, y: float) -> float:
         """Distance from (x, y) to the nearest point."""
+        # near the points (a GNSS fix on its track), the cells within one cell size hold
+        # the nearest: a point found within that radius is nearer than any outside it
+        near = self.within(x, y, self.cell_m)
+        if len(near):
+            d = self.data[near] - (x, y)
+            return math.sqrt(float(np.einsum('ij,ij->i', d, d).min()))
         # the nearest point is no farther than the farthest corner of the nearest cell, and
         # lies in a cell whose nearest corner is no farther than that
         half = 0.5 * self.cell_m
@@ -487,6 +493,12 @@ class TrackMap:
     def to_latlon(self, x: float, y: float) -> tuple[float, float]:
         lon, lat = self._to_lonlat.transform(x, y)
         return float(lat), float(lon)
+
+    def to_latlon_many(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`to_latlon` of an (n, 2) array of points at once: (n, 2) of lat, lon."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        lon, lat = self._to_lonlat.transform(xy[:, 0], xy[:, 1])
+        return np.stack([np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)], axis=1)
 
     def corridor(self, width_m: float, cell_m: float = 25.0) -> Corridor:
         """The points within ``width_m`` of some track (:class:`Corridor`), built once."""
@@ -707,6 +719,13 @@ class TrackMap:
             back += step_m
         self._fouling[key] = back
         return back
+
+    def heading_at(self, track_id: str, s_m: float, direction: int = 1) -> float:
+        """Heading (degrees from north, clockwise) of driving in ``direction`` at s: what
+        :meth:`point_at` gives, without the WGS84 position."""
+        _, _, i = self.xy_at(track_id, s_m)
+        h = float(self._track(track_id).heading[i])
+        return h if direction > 0 else (h + 180.0) % 360.0
 
     def point_at(self, track_id: str, s_m: float, direction: int = 1) -> TrackPoint:
         """WGS84 position, heading and altitude at s along a track.

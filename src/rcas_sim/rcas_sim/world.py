@@ -255,7 +255,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
             # the CAMs sent last tick arrive now
             if pending:
                 xy = np.array([track_map.xy_at(*traffic.place(i)[:2])[:2] for i in present])
-                lat_lon = np.array([track_map.to_latlon(*p) for p in xy])
+                lat_lon = track_map.to_latlon_many(xy)
                 for sender, data, where in pending:
                     got, _, _ = channel.delivered(where[0], where[1], where[2], where[3], xy,
                                                   lat_lon[:, 0], lat_lon[:, 1])
