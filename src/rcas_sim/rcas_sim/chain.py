@@ -48,6 +48,7 @@ from rcas_v2x_bridge.cam_codec import CamFields, CodecError, decode_cam, encode_
 from rcas_v2x_bridge.its import CamGenState, Kinematics, cam_due, generation_delta_time, generation_time_from_delta
 
 STATION_TYPE_TRAM = 11     # ETSI StationType: tram
+EPOCH_UNIX_S = 1_591_000_000.0   # simulated t = 0 as a UTC time: what CAMs are stamped with
 
 
 def tram_params_file() -> Path:
@@ -94,10 +95,11 @@ class TramChain:
     """One tram's estimator, braking prediction, CAM service and collision decision."""
 
     def __init__(self, track_map: TrackMap, station_id: int, config: ChainConfig,
-                 track_id: str, direction: int) -> None:
+                 track_id: str, direction: int, epoch_unix_s: float = EPOCH_UNIX_S) -> None:
         from dataclasses import replace
 
         self.map = track_map
+        self.epoch = epoch_unix_s
         self.station_id = station_id
         self.config = config
         self.estimator = NetworkEstimator(track_map, replace(config.estimator, track_id=track_id,
@@ -135,7 +137,7 @@ class TramChain:
             return None
         return encode_cam(CamFields(
             station_id=self.station_id, station_type=STATION_TYPE_TRAM,
-            generation_delta_time=generation_delta_time(t),
+            generation_delta_time=generation_delta_time(self.epoch + t),
             latitude_deg=est.latitude_deg, longitude_deg=est.longitude_deg,
             position_confidence_m=2.0 * math.sqrt(max(est.covariance[0], 0.0)),
             heading_deg=est.heading_deg, speed_mps=est.speed_mps,
@@ -154,7 +156,8 @@ class TramChain:
             return
         pos_std, speed_std = cam_sigmas(f.position_confidence_m, f.speed_confidence_mps)
         self.others[f.station_id] = Other(
-            f.station_id, generation_time_from_delta(f.generation_delta_time, t), f.latitude_deg,
+            f.station_id, generation_time_from_delta(f.generation_delta_time, self.epoch + t) - self.epoch,
+            f.latitude_deg,
             f.longitude_deg, f.heading_deg, f.speed_mps, f.vehicle_length_m, f.longitudinal_acceleration_mps2,
             pos_std, speed_std)
 

@@ -99,6 +99,24 @@ class Event:
     extra: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class TraceRow:
+    """One tram's tick as its chain saw it: what went in and what it decided (the inputs a
+    node graph is given to judge the same tick)."""
+
+    t: float
+    fix: tuple[float, float] | None       # lat, lon; None: no fix (an outage)
+    speed_mps: float | None               # the tachograph, when it reads
+    accel_mps2: float | None
+    heard: tuple[bytes, ...]              # the CAMs (UPER bytes) received this tick, before sensing
+    level: int
+    judged: bool
+    collision_type: int
+    other_station_id: int
+    status: str
+    started: tuple[str, int] | None = None   # the chain (re)started this tick on (track, direction)
+
+
 @dataclass
 class TaskResult:
     spec: dict
@@ -172,12 +190,14 @@ def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopp
 
 
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
-             system: bool = True, given: list[tuple[float, int, str, float]] | None = None) -> TaskResult:
+             system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
+             trace: dict[int, list[TraceRow]] | None = None) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
     run with the system is given those (``given``), at the same moments to the same trams,
-    so both meet the same hazards however the warnings change the traffic afterwards."""
+    so both meet the same hazards however the warnings change the traffic afterwards.
+    With ``trace``, every tram's ticks are appended to it (station id: rows)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -253,6 +273,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
             out.tram_hours += len(present) * DT_S / 3600.0
         if system:
             # the CAMs sent last tick arrive now
+            heard: dict[int, list[bytes]] = {}
             if pending:
                 xy = np.array([track_map.xy_at(*traffic.place(i)[:2])[:2] for i in present])
                 lat_lon = track_map.to_latlon_many(xy)
@@ -263,15 +284,19 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         if ok and j != sender and j in chains:
                             chains[j].hear(t, data)
                             out.cams_heard += 1
+                            if trace is not None:
+                                heard.setdefault(j, []).append(data)
                 pending = []
             for i in present:
                 m = traffic.motion[i]
                 if down_until.get(i, -math.inf) > t:
                     continue
+                started = None
                 if i not in chains:
                     tid, _, direction = traffic.place(i)
                     chains[i] = TramChain(track_map, sid[i], config, tid, direction)
                     sensors.setdefault(i, TramSensors(np.random.default_rng([spec.seed, 4, i])))
+                    started = (tid, direction)
                 tid, s, direction = traffic.place(i)
                 fix, speed, accel = sensors[i].read(track_map, t, k, tid, s, direction, m.v, m.a)
                 est = chains[i].sense(t, None if fix is None else (*fix, FIX_COV), speed, accel)
@@ -282,6 +307,11 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                     pending.append((i, data, np.array([x, y, lat, lon])))
                     out.cams_sent += 1
                 d = chains[i].judge(t, est)
+                if trace is not None:
+                    trace.setdefault(sid[i], []).append(TraceRow(
+                        t, None if fix is None else (float(fix[0]), float(fix[1])), speed, accel,
+                        tuple(heard.get(i, ())), d.level, d.judged, d.collision_type, d.other_station_id,
+                        d.status, started))
                 x, y, _ = track_map.xy_at(tid, s)
                 node = junction_of(x, y)
                 if scored:

@@ -58,11 +58,16 @@ def secure(gn: bytes, signer: Signer, psid: int, t_unix_s: float) -> bytes:
     return bytes((gn[0] & 0xF0 | NH_SECURED,)) + gn[1:4] + signer.sign(gn[4:], psid, t_unix_s)
 
 
-def cam_packet(cam: CamFields, t_unix_s: float, signer: Signer | None = None) -> bytes:
-    """GN single-hop broadcast + BTP-B 2001 + the CAM (signed when a signer is given)."""
+def cam_packet(cam: CamFields, t_unix_s: float, signer: Signer | None = None,
+               uper: bytes | None = None) -> bytes:
+    """GN single-hop broadcast + BTP-B 2001 + the CAM (signed when a signer is given).
+
+    ``uper``: the CAM's bytes when they are encoded already (``cam`` their decoded fields,
+    for the GN header): sent as they are, where encoding the fields again would turn an
+    outOfRange confidence into unavailable."""
     source = source_vector(cam.station_id, cam.station_type, t_unix_s, cam.latitude_deg,
                            cam.longitude_deg, cam.speed_mps, cam.heading_deg)
-    gn = encode_packet(GnPacket(HT_SHB, source, BTP_PORT_CAM, encode_cam(cam),
+    gn = encode_packet(GnPacket(HT_SHB, source, BTP_PORT_CAM, encode_cam(cam) if uper is None else uper,
                                 traffic_class=TC_CAM, lifetime_s=1.0, hop_limit=1))
     return gn if signer is None else secure(gn, signer, PSID_CA, t_unix_s)
 
