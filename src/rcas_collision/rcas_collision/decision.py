@@ -357,9 +357,13 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                           if math.isfinite(other.accel_mps2) else 0.0)
             if best is None or cand.gap_m < best.gap_m:
                 best = cand
-        if best is not None or other_dir == 0 or other.speed_mps < 0.1:
+        if best is not None or other_dir == 0:
             continue
-        # Flank: does a path of its own join one of mine ahead?
+        # Flank: does a path of its own join one of mine ahead? A tram that stands matters
+        # only when it fouls my path already (it overran its signal, say): then it is an
+        # obstacle where my path enters its clearance; one standing short of its fouling
+        # point (waiting at the signal) cannot reach my path.
+        standing = other.speed_mps < 0.1
         my_tracks = ahead.first
         reach = other.speed_mps * 20.0 + 50.0
         widened = stale_widening_m(other, -1, other.speed_mps * age, age, config)   # towards the merge
@@ -376,6 +380,8 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                     j = next(i for i, m in enumerate(my_path) if m.track_id == leg.track_id)
                     my_before = my_path[j - 1].track_id if j > 0 else leg.track_id
                     its_foul = track_map.fouling_distance_m(its_path, d_other, my_before)
+                    if standing and d_other - its_foul - widened > 0.0:
+                        break
                     cand = Placed(other.station_id, max(d_mine - mine_foul, 0.0), -other.speed_mps, TYPE_FLANK,
                                   other_to_conflict_m=max(d_other - its_foul - other.speed_mps * age - widened, 0.0),
                                   zone_m=min(mine_foul, d_mine), other_zone_m=its_foul,
@@ -451,7 +457,8 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
             # I stop fouling the merge: a tram arriving later than it needs to see me and
             # stop (t_r, then its braking) can stop itself.
             t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
-        o_in = placed.other_to_conflict_m / v_o if v_o > 0 else math.inf
+        # one that stands in the conflict zone stays there: it is an obstacle
+        o_in = placed.other_to_conflict_m / v_o if v_o > 0 else (0.0 if placed.other_to_conflict_m <= 0.0 else math.inf)
         o_out = ((placed.other_to_conflict_m + placed.other_zone_m + placed.other_length_m) / v_o
                  if v_o > 0 else math.inf)
         return short if (o_in <= t_out and o_out >= t_in) else config.safety_margin_m + 1e-3
@@ -644,6 +651,12 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # I stand or close up on sight, and it does not come towards me: a queue at a stop
             level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
+        if v == 0.0 and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
+            # I stand short of where my path fouls the other's (at a merge's signal): a tram
+            # passing through cannot reach me and I cannot brake more. Had I overrun into
+            # its clearance (gap 0), the passing tram would be warned of me as an obstacle.
+            level = LEVEL_NONE
+            notes.append(f'standing short of the merge with tram {p.station_id}')
         if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')
         o = by_id[p.station_id]

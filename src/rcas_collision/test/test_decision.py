@@ -325,6 +325,38 @@ def test_flank_at_a_merging_switch(net):
     assert decide(me, 50.0, True, [far], net, CFG).level != LEVEL_WARNING
 
 
+def test_a_tram_standing_in_the_fouling_zone_is_an_obstacle(net):
+    # It overran its signal and stopped with its front 20 m before the toe, inside the
+    # zone (foul 40-50 m): I must stop short of where my path enters its clearance.
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    me = Own(100.0, 'straight', 100.0, 10.0, -1, True)
+    fouling = cam_on(net, 'diverging', 20.0, -1, 0.0)
+    d = decide(me, 50.0, True, [fouling], net, CFG)    # I stop 60 m on, 100 - foul ahead it fouls
+    assert d.collision_type == TYPE_FLANK and d.other_station_id == 7
+    assert d.gap_m == pytest.approx(100.0 - foul, abs=0.5) and d.level == LEVEL_WARNING
+    assert decide(me, 40.0, True, [fouling], net, CFG).level != LEVEL_WARNING   # 50 m: short of it
+    # waiting at its signal, short of its fouling point, it cannot reach my path
+    waiting = cam_on(net, 'diverging', foul + 6.0, -1, 0.0)
+    d = decide(me, 50.0, True, [waiting], net, CFG)
+    assert d.judged and d.level == LEVEL_NONE and d.other_station_id == 0
+
+
+def test_standing_short_of_a_merge_i_am_not_warned_of_a_tram_passing_it(net):
+    # I wait at my signal 5 m short of my fouling point, my estimate and its CAM 3 m
+    # uncertain (widened by 2 sigma: 8.5 m), while a tram drives through the merge
+    cfg = DecisionConfig(lookahead_s=0.0, uncertainty_sigmas=2.0)
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    passing = replace(cam_on(net, 'diverging', 60.0, -1, 8.0), position_std_m=3.0)
+    waiting = Own(100.0, 'straight', foul + 5.0, 0.0, -1, True, position_std_m=3.0)
+    d = decide(waiting, 0.0, True, [passing], net, cfg)
+    assert d.judged and d.level == LEVEL_NONE and 'standing short of the merge with tram 7' in d.status
+    # fouling myself (I overran), I am warned still
+    inside = replace(waiting, s_m=foul - 5.0)
+    assert decide(inside, 0.0, True, [passing], net, cfg).level == LEVEL_WARNING
+    # and driving on towards the merge, I am warned
+    assert decide(replace(waiting, speed_mps=6.0), 20.0, True, [passing], net, cfg).level == LEVEL_WARNING
+
+
 def test_warning_latch_holds_and_releases_with_hysteresis():
     from rcas_collision.decision import Decision, WarningLatch
 
