@@ -625,11 +625,16 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # the tone needs eq. 3 (widened) and that a planned stop begun now would not do.
             # While the driver brakes, on the best estimate throughout: he attends to it; the
             # widening is for a driver who does not.
+            # But a planned stop holds the tone no later than eq. 3 on the best estimate: past
+            # that last moment a driver who has not braked (t_r, then the predicted braking)
+            # could no longer stop short, and below ~30 km/h a normal stop needs less room
+            # than that driver does.
             if held is not None:
                 margin += widen
+            best_margin = margin if held is not None else margin + widen
             if held is not None and (short_of(*held, widened=False) or v / -a_now <= config.reaction_time_s):
                 level = LEVEL_NONE
-            elif margin <= 0.0 and not short_of(*normal, widened=held is None):
+            elif margin <= 0.0 and (best_margin <= 0.0 or not short_of(*normal, widened=held is None)):
                 level = LEVEL_WARNING
             elif margin <= 0.0:
                 level = LEVEL_CAUTION

@@ -325,6 +325,22 @@ def test_flank_at_a_merging_switch(net):
     assert decide(me, 50.0, True, [far], net, CFG).level != LEVEL_WARNING
 
 
+def test_a_planned_stop_holds_the_tone_no_later_than_eq3(depot):
+    # 6 m/s towards a standing tram 15 m ahead, d_br 10 m: a normal stop (1.3 m/s2) begun
+    # now takes 13.8 m and stops short, but a driver who has not braked needs t_r + d_br +
+    # d_s = 17 m: eq. 3 fails on the best estimate, so the tone sounds now
+    cfg = DecisionConfig(lookahead_s=0.0, safety_margin_m=1.0, normal_braking_mps2=1.3)
+    leader = other_at(depot, 500.0 + 15.0 + 15.1)
+    d = decide(own(v=6.0), 10.0, True, [leader], depot, cfg)
+    assert d.gap_m == pytest.approx(15.0, abs=0.01) and d.level == LEVEL_WARNING
+    # 17.5 m ahead eq. 3 holds on the best estimate; widened by 2 sigma of 1 m it fails and
+    # the planned stop still stops short: a CAUTION, as before
+    unsure = replace(own(v=6.0), position_std_m=1.0)
+    wide = replace(cfg, uncertainty_sigmas=2.0)
+    d = decide(unsure, 10.0, True, [other_at(depot, 500.0 + 17.5 + 15.1)], depot, wide)
+    assert d.level == LEVEL_CAUTION and 'a normal stop' in d.status
+
+
 def test_a_tram_standing_in_the_fouling_zone_is_an_obstacle(net):
     # It overran its signal and stopped with its front 20 m before the toe, inside the
     # zone (foul 40-50 m): I must stop short of where my path enters its clearance.
@@ -423,13 +439,14 @@ def test_a_flagged_tram_is_still_judged_and_the_display_says_why(depot):
 
 def test_no_tone_while_a_normal_stop_still_stops_short(depot):
     """A driver drawing up behind a queue brakes later than eq. 3's surprised driver could:
-    deployed, the tone waits until a planned stop (1.3 m/s2, begun now) would not stop short."""
-    cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, normal_braking_mps2=1.3)
-    me = Own(100.0, 'depot_1', 500.0, 8.0, 1, True)     # 28.8 km/h, not braking yet
+    deployed, the tone waits until a planned stop (1.3 m/s2, begun now) would not stop short,
+    but no longer than eq. 3 holds on the best estimate."""
+    cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, normal_braking_mps2=1.3, uncertainty_sigmas=2.0)
+    me = Own(100.0, 'depot_1', 500.0, 8.0, 1, True, position_std_m=1.0)     # 28.8 km/h, not braking yet
     d_br = 64.0 / (2 * 1.6)                              # 20 m at the service brake's full notch
-    # eq. 3 needs 8 + 20 + 1 = 29 m; a normal stop 64 / 2.6 + 1 = 25.6 m
-    for rear, paper, deployed in ((30.0, LEVEL_CAUTION, LEVEL_NONE), (28.0, LEVEL_WARNING, LEVEL_CAUTION),
-                                  (25.0, LEVEL_WARNING, LEVEL_WARNING)):
+    # eq. 3 needs 8 + 20 + 1 = 29 m, widened by 2 sigma 31 m; a normal stop 64 / 2.6 + 1 = 25.6 m
+    for rear, paper, deployed in ((32.0, LEVEL_CAUTION, LEVEL_NONE), (30.0, LEVEL_WARNING, LEVEL_CAUTION),
+                                  (28.5, LEVEL_WARNING, LEVEL_WARNING), (25.0, LEVEL_WARNING, LEVEL_WARNING)):
         leader = other_at(depot, 500.0 + rear + 15.1)
         assert decide(me, d_br, True, [leader], depot, replace(cfg, normal_braking_mps2=0.0)).level == paper
         d = decide(me, d_br, True, [leader], depot, cfg)

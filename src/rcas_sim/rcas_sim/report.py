@@ -1,4 +1,5 @@
-"""The assessment's HTML report: one self-contained file (figures inlined as PNG).
+"""The assessment's HTML report: one self-contained file (figures inlined as PNG, and
+written beside it as ``figure_N_<title>.png``).
 
 Its figures: the warning lead before the last moment a driver could still stop; the
 rates with their 95 % intervals; the network coloured by the nuisance rate and the
@@ -93,7 +94,9 @@ def write_report(s: Summary, rows: list[dict[str, Any]], out: Path) -> Path:
     body = [f'<h1>RCAS reliability assessment: Ostrava, {s.tram_hours:.0f} tram-hours</h1>',
             '<p>Map: OpenStreetMap contributors (2016 export), ODbL 1.0.</p>',
             '<pre>' + html.escape(table(s)) + '</pre>']
-    for title, data in figures:
+    for k, (title, data) in enumerate(figures, 1):
+        # each figure also as a file of its own (for a README or a slide)
+        (out / f'figure_{k}_{title.lower().replace(" ", "_")}.png').write_bytes(base64.b64decode(data))
         body.append(f'<h2>{html.escape(title)}</h2><img class="figure" alt="{html.escape(title)}" '
                     f'src="data:image/png;base64,{data}">')
     worst = sorted(((k, j) for k, j in s.by_junction.items() if k >= 0 and j['decisions']),

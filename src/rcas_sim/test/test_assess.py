@@ -44,6 +44,9 @@ def test_a_small_sweep_on_dask_resumes_and_reports(tmp_path):
 
     report = write_report(s, rows, tmp_path)
     assert report.stat().st_size > 20_000
+    pngs = sorted(tmp_path.glob('figure_*.png'))
+    assert [f.name for f in pngs] == ['figure_1_warning_lead.png', 'figure_2_rates.png', 'figure_3_the_network.png']
+    assert all(f.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and f.stat().st_size > 5_000 for f in pngs)
     if CHROMIUM is None:
         pytest.skip('no Chromium here: the report was written, not rendered')
     dom = subprocess.run([CHROMIUM, '--headless', '--no-sandbox', '--disable-gpu', '--virtual-time-budget=10000',
