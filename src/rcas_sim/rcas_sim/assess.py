@@ -79,11 +79,15 @@ def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
         causes = (_hazards_of(hazards, c['tram'], c['t'] - spec.hazards.inattentive_s - 10.0, c['t'])
                   + _hazards_of(hazards, c['other'], c['t'] - HAZARD_WINDOW_S, c['t']))
         cls = next((h for h in HAZARDS if h in causes), 'traffic')
-        missed = collided or not alerted or (math.isfinite(lead) and lead < 0.0)
+        # With the system the traffic may have gone otherwise before the hazard came to a
+        # head (a warned driver ahead braked, say): neither warned nor collided, the
+        # conflict did not arise, and says nothing of a warning either way.
+        outcome = ('collided' if collided else 'diverged' if not alerted
+                   else 'late' if math.isfinite(lead) and lead < 0.0 else 'in time')
         conflicts.append(dict(seed=spec.seed, t=c['t'], tram=c['tram'], other=c['other'], kind=c['kind'],
                               scenario=cls, junction=c['junction'], speed_mps=c['speed_mps'],
                               warned_at=t_w, last_moment=c['last_moment_s'], lead_s=lead,
-                              collided=collided, missed=missed))
+                              collided=collided, outcome=outcome, missed=outcome in ('collided', 'late')))
     alerts = []
     for e in with_system.warnings + with_system.cautions:
         in_conflict = any(e.tram in (c['tram'], c['other']) and e.t - 5.0 <= c['t'] <= e.t + CONFLICT_WINDOW_S
@@ -190,6 +194,7 @@ class Summary:
     leads_s: list[float]
     by_scenario: dict[str, dict[str, Any]] = field(default_factory=dict)
     by_junction: dict[int, dict[str, Any]] = field(default_factory=dict)
+    diverged: int = 0     # conflicts that did not arise with the system (not in ``conflicts``)
 
 
 def summarize(rows: list[dict[str, Any]]) -> Summary:
@@ -198,6 +203,8 @@ def summarize(rows: list[dict[str, Any]]) -> Summary:
     alerts = [a for r in rows for a in r['alerts']]
     leads = sorted(c['lead_s'] for c in conflicts if c['lead_s'] is not None and math.isfinite(c['lead_s']))
     by_scenario: dict[str, dict[str, Any]] = {}
+    diverged = sum(c['outcome'] == 'diverged' for c in conflicts)
+    conflicts = [c for c in conflicts if c['outcome'] != 'diverged']
     for name in HAZARDS + ('traffic',):
         cs = [c for c in conflicts if c['scenario'] == name]
         ls = [c['lead_s'] for c in cs if math.isfinite(c['lead_s'])]
@@ -222,7 +229,7 @@ def summarize(rows: list[dict[str, Any]]) -> Summary:
         poisson_rate(sum(a['cause'] == 'nuisance' and a['level'] == 'caution' for a in alerts), hours),
         poisson_rate(sum(a['level'] == 'warning' for a in alerts), hours),
         binomial_share(sum(r['degraded'] for r in rows), sum(r['decisions'] for r in rows)),
-        leads, by_scenario, by_junction)
+        leads, by_scenario, by_junction, diverged)
 
 
 def table(s: Summary) -> str:
@@ -234,7 +241,8 @@ def table(s: Summary) -> str:
         f'{s.tasks} tasks, {s.tram_hours:.1f} tram-hours, {s.cpu_s:.0f} s of CPU '
         f'({s.tram_hours / max(s.cpu_s, 1e-9):.4f} tram-hours per core-second)',
         '| metric | value [95 % interval] |', '|---|---|',
-        f'| conflicts (collisions without the system) | {s.conflicts} |',
+        f'| conflicts (collisions without the system) | {s.conflicts}, and {s.diverged} that did not arise '
+        'with it (neither warned nor collided) |',
         f'| missed warnings | {s.missed.count} of {s.missed.trials}: {ci(s.missed)}; one-sided 95 % upper bound '
         f'{s.missed.upper_one_sided:.3g} |',
         f'| warning lead before the last moment, 5 / 50 / 95 % [s] | {q[0]:.1f} / {q[1]:.1f} / {q[2]:.1f} |',

@@ -175,16 +175,21 @@ class _Schedule:
 
 def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopping_m,
                 reaction_time_s: float = REACTION_TIME_S) -> float:
-    """The latest moment tram i's driver, warned then, braking after reaction_time_s as the
-    braking model says (``stopping_m(v)``), would still have stopped short of tram j (which
-    it ran into at its position ``d_j_end``), from the run without the system; NaN when
-    never in the history."""
+    """The latest moment tram i's driver, warned then, would still have stopped short of tram j
+    (which it ran into at its position ``d_j_end``), from the run without the system: during
+    his reaction time the tram goes on as it did in that run (a braking under way for a stop
+    or a curve goes on), then it brakes as the braking model says (``stopping_m(v)``). NaN
+    when never in the history."""
+    rows = list(history.get(i, ()))
     d_j = {round(t, 1): d for t, d, _, _, _ in history.get(j, ())}
-    for t, _, v, gap, ahead in reversed(history.get(i, ())):
-        if ahead != j or round(t, 1) not in d_j or not math.isfinite(gap):
-            continue
-        room = gap + (d_j_end - d_j[round(t, 1)])
-        if room >= v * reaction_time_s + stopping_m(v):
+    at = {round(t, 1): (d, v) for t, d, v, _, _ in rows}
+    for t, d, _, gap, ahead in reversed(rows):
+        key = round(t, 1)
+        later = at.get(round(t + reaction_time_s, 1))
+        if ahead != j or key not in d_j or not math.isfinite(gap) or later is None:
+            continue   # (no row t_r later: the collision came within t_r of t)
+        d_r, v_r = later
+        if gap + (d_j_end - d_j[key]) - (d_r - d) >= stopping_m(v_r):
             return float(t)
     return math.nan
 

@@ -31,3 +31,27 @@ def test_two_lines_for_a_minute(ostrava):
     kinds = [(e.t, e.tram, e.kind) for e in with_system.hazards if e.kind == 'sudden_stop']
     assert kinds and kinds == [(e.t, e.tram, e.kind) for e in without.hazards if e.kind == 'sudden_stop']
     assert without.decisions == 0 and without.cams_sent == 0
+
+
+def test_the_last_moment_lets_a_braking_under_way_go_on_for_the_reaction_time():
+    from collections import deque
+
+    from rcas_sim.world import last_moment
+
+    def run(rear_m: float, decel: float) -> float:
+        mine, its = deque(), deque()
+        for k in range(200):
+            t = round(k * 0.1, 1)
+            v = max(10.0 - decel * t, 0.0)
+            d = 10.0 * t - 0.5 * decel * t * t if v > 0 else 50.0
+            if d >= rear_m:
+                break      # the collision
+            mine.append((t, d, v, rear_m - d, 1))
+            its.append((t, rear_m + 15.0, 0.0, float('inf'), -1))
+        return last_moment({0: mine, 1: its}, 0, 1, rear_m + 15.0, lambda v: v * v / 4.0)
+
+    # at 10 m/s held: 85 - 10 t - 10 (t_r) >= 25 (its stop at 2 m/s2): t <= 5.0
+    assert run(85.0, 0.0) == pytest.approx(5.0)
+    # braking at 1 m/s2 for a stop that is too short: u = t + 1 with 45 - 10 u + u^2 / 2 >=
+    # (10 - u)^2 / 4, so u <= 10 - sqrt(20), t <= 4.53 (at constant speed for t_r: 3.1)
+    assert run(45.0, 1.0) == pytest.approx(4.5)
