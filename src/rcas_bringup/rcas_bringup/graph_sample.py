@@ -37,12 +37,13 @@ from rcas_common.track_map import TrackMap
 from rcas_msgs.msg import RadioFrame
 from rcas_sim.chain import EPOCH_UNIX_S
 from rcas_sim.lines import Line
-from rcas_sim.world import Faults, TaskSpec, TraceRow, run_task
+from rcas_sim.readings import TramSensors
+from rcas_sim.world import FIX_COV, Faults, TaskSpec, TraceRow, run_task
 from rcas_v2x_bridge import station
 from rcas_v2x_bridge.cam_codec import decode_cam
 
-FIX_STD_M = 2.0        # what the city's receivers report (rcas_sim.world.FIX_COV)
-IMU_STD_MPS2 = 0.3
+FIX_STD_M = math.sqrt(FIX_COV[0])       # what the city's receivers report
+IMU_STD_MPS2 = TramSensors.IMU_STD_MPS2   # what the city's IMUs have
 CAM_LEAD_NS = 2_000_000   # a tick's CAMs reach the graph 2 ms before its sensor readings
 
 

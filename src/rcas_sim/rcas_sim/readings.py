@@ -18,8 +18,10 @@ from rcas_common.track_map import TrackMap
 
 
 class TramSensors:
+    IMU_STD_MPS2 = 0.3     # the IMU's white noise: what its Imu message reports as covariance
+
     def __init__(self, rng: np.random.Generator, std_m: float = 2.0, tau_s: float = 30.0, white_m: float = 0.5,
-                 tacho_std_mps: float = 0.2, imu_std_mps2: float = 0.3, antenna_m: float = 2.0,
+                 tacho_std_mps: float = 0.2, imu_std_mps2: float = IMU_STD_MPS2, antenna_m: float = 2.0,
                  dt_s: float = 0.1) -> None:
         self.rng = rng
         self.std_m, self.white_m, self.antenna_m = std_m, white_m, antenna_m

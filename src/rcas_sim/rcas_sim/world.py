@@ -297,17 +297,16 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 if down_until.get(i, -math.inf) > t:
                     continue
                 started = None
+                tid, s, direction = traffic.place(i)
+                x, y, _ = track_map.xy_at(tid, s)     # its front: the CAM's sender, the junction
                 if i not in chains:
-                    tid, _, direction = traffic.place(i)
                     chains[i] = TramChain(track_map, sid[i], config, tid, direction)
                     sensors.setdefault(i, TramSensors(np.random.default_rng([spec.seed, 4, i])))
                     started = (tid, direction)
-                tid, s, direction = traffic.place(i)
                 fix, speed, accel = sensors[i].read(track_map, t, k, tid, s, direction, m.v, m.a)
                 est = chains[i].sense(t, None if fix is None else (*fix, FIX_COV), speed, accel)
                 data = chains[i].cam(t, est)
                 if data is not None:
-                    x, y, _ = track_map.xy_at(tid, s)
                     lat, lon = track_map.to_latlon(x, y)
                     pending.append((i, data, np.array([x, y, lat, lon])))
                     out.cams_sent += 1
@@ -317,7 +316,6 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         t, None if fix is None else (float(fix[0]), float(fix[1])), speed, accel,
                         tuple(heard.get(i, ())), d.level, d.judged, d.collision_type, d.other_station_id,
                         d.status, started))
-                x, y, _ = track_map.xy_at(tid, s)
                 node = junction_of(x, y)
                 if scored:
                     out.decisions += 1
