@@ -20,7 +20,9 @@ Printed per condition: wrong-branch rate (still on a wrong leg 30 m past the
 clearance point), believed-wrong rate (a wrong leg held with p >= 0.9 there),
 share of time on the right path with branch probability < 0.9, time to
 re-acquire after the outage (valid, on the true path, within 10 m for 5 s),
-largest published |v| error, RMS speed error on down-grades, time per update.
+largest published |v| error, RMS speed error on down-grades, time per update, and
+how often the estimate is off the true path while it says p >= 0.99 (a calibrated
+estimator: at most 1 % of that time).
 """
 
 from __future__ import annotations
@@ -76,14 +78,15 @@ def main() -> int:
     graded: dict[float, TrackMap] = {}
     print(f'{ns.runs} runs per condition on DPO route 11 (Ostrava, OSM), multiple hypotheses')
     print('| condition | wrong branch | believed wrong | p < 0.9 on the right path | re-acquire median / max [s] '
-          '| max abs v error [m/s] | down-grade v RMS [m/s] | update median [us] |')
-    print('|---|---|---|---|---|---|---|---|')
+          '| max abs v error [m/s] | down-grade v RMS [m/s] | update median [us] | off the path at p >= 0.99 |')
+    print('|---|---|---|---|---|---|---|---|---|')
     for name, fields, network in conditions(ns.quick):
         if ns.only not in name:
             continue
         rng = np.random.default_rng(2026)
         passages = wrong = believed = 0
         unresolved, reacq, vmax, down, us = [], [], [], [], []
+        sure = sure_off = 0
         for k in range(ns.runs):
             spec = NetworkRunSpec(seed=1000 + k, d_from=0.0, length_m=ns.length)
             spec = replace(spec, **fields)
@@ -104,6 +107,7 @@ def main() -> int:
             vmax.append(sc.max_speed_err_mps)
             down.append(sc.downgrade_speed_rms_mps)
             us += sc.update_us
+            sure, sure_off = sure + sc.sure_samples, sure_off + sc.sure_off_path
 
         def pct(n: int) -> str:
             return f'{n / max(passages, 1):.1%} ({n}/{passages})'
@@ -112,7 +116,7 @@ def main() -> int:
             f'{np.median(reacq):.1f} / {np.max(reacq):.1f}' if reacq else '-')
         dn = f'{np.nanmean(down):.2f}' if np.isfinite(down).any() else '-'
         print(f'| {name} | {pct(wrong)} | {pct(believed)} | {np.nanmean(unresolved):.1%} | {re} | '
-              f'{np.nanmax(vmax):.2f} | {dn} | {statistics.median(us):.0f} |', flush=True)
+              f'{np.nanmax(vmax):.2f} | {dn} | {statistics.median(us):.0f} | {sure_off / max(sure, 1):.1%} |', flush=True)
     return 0
 
 

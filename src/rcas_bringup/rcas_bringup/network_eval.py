@@ -36,6 +36,8 @@ class Score:
     start_valid_s: float = math.nan    # first valid estimate within 5 m and 1 m/s of the truth
     outage_max_err_m: float = math.nan  # largest error of a valid estimate during the outage
     unscorable: int = 0                # passages whose next switch comes before they can be judged
+    sure_samples: int = 0              # samples (valid, after 10 s) with branch probability >= 0.99 ...
+    sure_off_path: int = 0             # ... and of them, those off the true path (the calibration)
 
 
 def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0,
@@ -133,6 +135,7 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
             reacquire = float(run.t[j] - run.outage[1])
             break
     late = valid_a & (run.t > 10.0)
+    sure = late & (prob_a >= 0.99)
     max_v = float(np.nanmax(speed_a[late])) if late.any() else math.nan
     down = (run.grade < -1e-6) & outside & ~slip & valid_a if run.grade is not None else np.zeros(len(run.t), bool)
     down_rms = float(np.sqrt(np.nanmean(speed_a[down] ** 2))) if down.any() else math.nan
@@ -143,4 +146,4 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
     return Score(rule, rms, float(np.nanmax(errs_a[valid])), scored, wrong, after_clear,
                  after_toe, float(np.nanmax(speed_a[slip])) if slip.any() else math.nan,
                  rejected, update_us, unobservable, in_outage, believed, unresolved, reacquire, max_v,
-                 down_rms, start_valid, outage_err, unscorable)
+                 down_rms, start_valid, outage_err, unscorable, int(sure.sum()), int((sure & ~on_true_a).sum()))
