@@ -45,6 +45,8 @@ def test_rtk_fixes_decide_every_branch_at_once(ostrava):
     assert sum(s.passages for s in scores) >= 6
     assert sum(s.wrong_branch for s in scores) == 0 and sum(s.believed_wrong for s in scores) == 0
     assert np.mean([s.unresolved_on_right for s in scores]) <= 0.01
+    # and when it says it is sure (p >= 0.99), it is on the true path: every such sample
+    assert sum(s.sure_samples for s in scores) > 1000 and sum(s.sure_off_path for s in scores) == 0
 
 
 def test_correlated_fixes_do_not_make_a_wrong_leg_believed(ostrava):
