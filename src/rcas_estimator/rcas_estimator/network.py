@@ -87,7 +87,6 @@ class Hypothesis:
     bias: float = 0.0         # GNSS cross-track bias, left of the driving direction, m
     bias_var: float = -1.0    # its variance (< 0: not started)
     bias_t: float = -math.inf
-    bias_corr: float = math.inf   # the bias model's stationary variance at its last update, m^2
     gate_runs: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # sensor: (t, z) rejected in a row
 
     def leg_at(self, d: float) -> PathLeg:
@@ -476,20 +475,16 @@ class NetworkEstimator(TrackEstimator):
         if h.bias_var < 0.0:
             b, Pb = 0.0, corr
         else:
-            b, Pb = h.bias, h.bias_var
-            if corr < h.bias_corr:
-                # The fixes have shown themselves whiter than when this bias was absorbed:
-                # it keeps its standing in the smaller model (an offset excused at the start
-                # is not excused for good). Not cut off at a limit: that cliff turned every
-                # error beyond it into certainty on the neighbouring track.
-                k = corr / h.bias_corr
-                b, Pb = b * math.sqrt(k), Pb * k
             phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.cross_track_tau_s)
-            b, Pb = phi * b, phi * phi * Pb + (1.0 - phi * phi) * corr
+            b, Pb = phi * h.bias, phi * phi * h.bias_var + (1.0 - phi * phi) * corr
+            # held within what the bias model now allows: once the fixes have shown
+            # themselves white, an offset absorbed at the start is no longer excused
+            lim = 3.0 * math.sqrt(corr)
+            b, Pb = min(max(b, -lim), lim), min(Pb, corr)
         S = Pb + white
         r = offset - b
         K = Pb / S
-        h.bias, h.bias_var, h.bias_t, h.bias_corr = b + K * r, (1.0 - K) * Pb, t, corr
+        h.bias, h.bias_var, h.bias_t = b + K * r, (1.0 - K) * Pb, t
         return r * r / S, S
 
     @property

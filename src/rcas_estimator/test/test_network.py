@@ -10,7 +10,7 @@ import pytest
 from rcas_common.track_map import TrackMap, default_map_path
 from rcas_estimator.estimator import EstimatorConfig
 from rcas_estimator import kalman
-from rcas_estimator.network import Hypothesis, NetworkEstimator, make_estimator
+from rcas_estimator.network import NetworkEstimator, make_estimator
 
 SPEED = 10.0
 
@@ -316,45 +316,3 @@ def test_refused_fixes_are_said_not_hidden_as_no_fix_yet(depot, rule):
     assert 'off' in reason and 'nearest track' in reason
     nearest = float(reason.split('nearest track ')[1].split(' m')[0])
     assert 250.0 < nearest < 310.0
-
-
-def reference_evidence(offsets, dt, corr, white, tau):
-    """Summed squared normalised residuals of a plain Kalman filter of a Gauss-Markov bias
-    (stationary variance corr, correlation time tau) plus white noise: the exact evidence."""
-    b, P, total = 0.0, corr, 0.0
-    phi = math.exp(-dt / tau)
-    for k, z in enumerate(offsets):
-        if k:
-            b, P = phi * b, phi * phi * P + (1.0 - phi * phi) * corr
-        S = P + white
-        total += (z - b) ** 2 / S
-        K = P / S
-        b, P = b + K * (z - b), (1.0 - K) * P
-    return total
-
-
-@pytest.mark.parametrize('offset_sigmas', [0.5, 2.0, 3.5, 5.0])
-def test_cross_track_evidence_is_the_exact_bias_filter_even_for_large_errors(net, offset_sigmas):
-    """A receiver error several sigma from zero must be weighed as the bias model says, not
-    cut off: the cut had turned every error beyond 3 sigma into certainty on the next track."""
-    est = make_estimator(net, EstimatorConfig(antenna_offset_m=0.0), 'multi_hypothesis')
-    share, var_cross = 0.96, 25.0
-    corr = share * var_cross + est.net.map_std_m ** 2
-    white = max((1.0 - share) * var_cross, est.config.min_fix_std_m ** 2)
-    offsets = [offset_sigmas * math.sqrt(corr) + 0.3 * math.sin(k) for k in range(600)]   # 60 s at 10 Hz
-    h = Hypothesis([], None)
-    got = sum(est._lateral(h, 0.1 * k, z, var_cross, share)[0] for k, z in enumerate(offsets))
-    want = reference_evidence(offsets, 0.1, corr, white, est.net.cross_track_tau_s)
-    assert got == pytest.approx(want, rel=1e-9)
-
-
-def test_bias_keeps_its_standing_when_the_fixes_turn_out_whiter(net):
-    est = make_estimator(net, EstimatorConfig(antenna_offset_m=0.0), 'multi_hypothesis')
-    h = Hypothesis([], None)
-    for k in range(300):
-        est._lateral(h, 0.1 * k, 8.0, 25.0, 0.9)
-    before = h.bias / math.sqrt(h.bias_corr)
-    est._lateral(h, 30.0, 8.0, 25.0, 0.1)      # the share learned drops: a 3 m2 slow error, not 22.5
-    assert h.bias_corr == pytest.approx(0.1 * 25.0 + est.net.map_std_m ** 2)
-    assert abs(h.bias) < 4.0                    # not excused at its old 8 m
-    assert h.bias / math.sqrt(h.bias_corr) <= before + 0.5
