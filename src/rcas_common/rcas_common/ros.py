@@ -8,7 +8,9 @@ from __future__ import annotations
 import functools
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from collections import Counter
@@ -233,6 +235,12 @@ def run_node(factory: Callable[[], Any], args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # Ctrl-C reaches a node twice under ./rcas tram (the terminal's process group, then
+        # the supervisor passing it on): the second must not cut short the clean-up (the
+        # recorder writes its last segment in destroy_node). SIGTERM and SIGKILL still stop
+        # a clean-up that hangs.
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         if executor is not None:
             executor.shutdown()
         if node is not None:
