@@ -36,7 +36,7 @@ class Score:
     start_valid_s: float = math.nan    # first valid estimate within 5 m and 1 m/s of the truth
     outage_max_err_m: float = math.nan  # largest error of a valid estimate during the outage
     unscorable: int = 0                # passages whose next switch comes before they can be judged
-    sure_samples: int = 0              # samples (valid, after 10 s) with branch probability >= 0.99 ...
+    sure_samples: int = 0              # samples (valid, after 10 s) it calls resolved (p >= resolved_share, 0.99) ...
     sure_off_path: int = 0             # ... and of them, those off the true path (the calibration)
 
 
@@ -135,7 +135,7 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
             reacquire = float(run.t[j] - run.outage[1])
             break
     late = valid_a & (run.t > 10.0)
-    sure = late & (prob_a >= 0.99)
+    sure = late & (prob_a >= (network or NetworkConfig()).resolved_share)   # where it says the branch is resolved
     max_v = float(np.nanmax(speed_a[late])) if late.any() else math.nan
     down = (run.grade < -1e-6) & outside & ~slip & valid_a if run.grade is not None else np.zeros(len(run.t), bool)
     down_rms = float(np.sqrt(np.nanmean(speed_a[down] ** 2))) if down.any() else math.nan
