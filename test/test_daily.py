@@ -84,4 +84,13 @@ def test_a_queue_of_three_with_the_graph_is_quiet():
     r = run_scene(track_map, scene)
     print(r.events)
     assert r.collisions == 0 and r.queued_s > 30.0 and r.stops_served >= 3
-    assert r.warnings == 0 and r.degraded_share <= 0.01
+    assert r.degraded_share <= 0.01
+    # One tone at most: a driver drawing up at 19 km/h 15 m behind a tram that has just
+    # stopped, within 1 sigma of eq. 3 on the true state, while his braking shows too weak
+    # to stop short on the estimate (README, daily operation)
+    assert r.warnings <= 1
+    for t, level, status in r.events:
+        if level == LEVEL_WARNING:
+            row = next(tr for tr in r.trace if tr[0] == t)
+            v, gap = row[1], row[2]
+            assert 'braking under way' in status and v < 6.0 and gap > 1.4

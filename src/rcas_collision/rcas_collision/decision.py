@@ -66,6 +66,9 @@ class DecisionConfig:
             drives away is not warned of: trams close up in a queue and follow one that
             departs on sight, 1.5-3 m apart, nearer than eq. 3 allows even at 1 m/s and than
             GNSS can resolve.
+        braking_uncertainty_sigmas: While my estimate shows a braking that will not stop short
+            of a tram ahead, eq. 3 is widened by this many sigma instead of k (0: on the best
+            estimate; he attends to the gap).
         normal_braking_mps2: A rear-end WARNING also needs that a normal stop begun now
             (at this rate, no reaction time: a planned stop) would not stop short; while one
             still would, eq. 3 gives a CAUTION (brake now). 0: eq. 3 alone.
@@ -87,6 +90,7 @@ class DecisionConfig:
     max_traction_mps2: float = 1.5   # a tram's best acceleration (from standstill; less above it)
     negligible_branch_probability: float = 0.05   # branch unresolved: places below are not judged
     braking_under_way_mps2: float = 0.2   # my estimate decelerates harder (less k sigma): the driver brakes
+    braking_uncertainty_sigmas: float = 0.0   # ... then a tram ahead is judged widened by this many sigma, not k
     on_sight_speed_mps: float = 0.0   # closing up on sight below this: a tram ahead is not warned of (0: paper)
     on_sight_max_speed_mps: float = 0.0   # ... while I drive slower than this (a yard, a queue)
     normal_braking_mps2: float = 0.0  # the firmest braking of a planned stop (0: eq. 3 alone warns, paper)
@@ -94,7 +98,8 @@ class DecisionConfig:
     def __post_init__(self) -> None:
         require(self, ('reaction_time_s', 'caution_time_s', 'max_lateral_m'), DecisionError)
         require(self, ('safety_margin_m', 'lookahead_s', 'uncertainty_sigmas', 'on_sight_speed_mps',
-                       'on_sight_max_speed_mps', 'normal_braking_mps2'), DecisionError, allow_zero=True)
+                       'on_sight_max_speed_mps', 'normal_braking_mps2', 'braking_uncertainty_sigmas'),
+                DecisionError, allow_zero=True)
         require(self, ('stale_after_s', 'lost_after_s', 'forget_after_s', 'max_tram_speed_mps',
                        'other_braking_mps2', 'emergency_braking_mps2', 'max_traction_mps2',
                        'braking_under_way_mps2'), DecisionError)
@@ -409,33 +414,61 @@ def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarra
     """My front's travel from now: what I do now held for t_r, then the predicted braking.
 
     What I do now is the speed held (the paper), or, while the driver already brakes
-    (``accel_mps2`` < 0), that deceleration held; the predicted braking then starts from
-    the speed it leaves, as the tail of the braking trajectory below that speed (the
-    brakes are applied already, so their build-up is not waited for again).
+    (``accel_mps2`` < 0) or picks up speed (> 0), that acceleration held (a driver who has
+    not reacted yet goes on as he did); the predicted braking then starts from
+    the speed it leaves, with the predicted deceleration over time, build-up included (the
+    paper's zero initial torque, as eq. 3's d_br(v) has it). The prediction from my speed
+    v0 started at the lower speed v0 - dv travels s(t) - dv * t until its speed v(t) falls
+    to dv: on the VarioLF at 3-14 m/s that is the model's own stopping distance from the
+    lower speed within 0.2 m. Taking the prediction's tail below that speed instead, as if
+    the build-up had been waited for already, stopped 1-3 m shorter (5-10 m/s) than the
+    model predicts from that speed and than a driver braking then does.
     """
     t_react = np.linspace(0.0, reaction_time_s, 11)
-    a = min(accel_mps2, 0.0) if math.isfinite(accel_mps2) else 0.0
+    a = accel_mps2 if math.isfinite(accel_mps2) else 0.0
     if a == 0.0 or speed_mps <= 0.0:
         return (np.concatenate([t_react, reaction_time_s + braking_t[1:]]),
                 np.concatenate([speed_mps * t_react, speed_mps * reaction_time_s + braking_s[1:]]))
+    if a > 0.0:
+        # picking up speed until the driver reacts: the braking from the speed gained runs
+        # on past the prediction's stop at its last deceleration
+        gain = a * reaction_time_s
+        s_react = speed_mps * t_react + 0.5 * a * t_react * t_react
+        if len(braking_t) < 2:
+            return t_react, s_react
+        b_t, b_s = braking_t.astype(float), (braking_s + gain * braking_t).astype(float)
+        dt = float(b_t[-1] - b_t[-2])
+        a_end = max(2.0 * float(braking_s[-1] - braking_s[-2]) / (dt * dt), 0.1) if dt > 0.0 else 1.0
+        b_t = np.append(b_t, b_t[-1] + gain / a_end)
+        b_s = np.append(b_s, b_s[-1] + gain * gain / (2.0 * a_end))
+        return (np.concatenate([t_react, reaction_time_s + b_t[1:]]),
+                np.concatenate([s_react, s_react[-1] + b_s[1:]]))
     t_zero = speed_mps / -a
     tc = np.minimum(t_react, t_zero)
     s_react = speed_mps * tc + 0.5 * a * tc * tc
     v_left = max(speed_mps + a * reaction_time_s, 0.0)
     if v_left <= 0.0 or len(braking_t) < 2:
         return t_react, s_react
-    speeds = np.gradient(braking_s, braking_t) if len(braking_t) > 2 else np.array([speed_mps, 0.0])
-    i = int(np.argmax(speeds <= v_left)) if np.any(speeds <= v_left) else len(braking_t) - 1
-    t0, s0 = braking_t[i], braking_s[i]
-    if 0 < i and speeds[i - 1] > speeds[i]:
-        # where between the two samples the trajectory passes v_left
-        f = (speeds[i - 1] - v_left) / (speeds[i - 1] - speeds[i])
-        t0 = braking_t[i - 1] + f * (braking_t[i] - braking_t[i - 1])
-        s0 = braking_s[i - 1] + f * (braking_s[i] - braking_s[i - 1])
-    tail_t = np.concatenate([[0.0], braking_t[i:] - t0])
-    tail_s = np.concatenate([[0.0], braking_s[i:] - s0])
-    return (np.concatenate([t_react, reaction_time_s + tail_t[1:]]),
-            np.concatenate([s_react, s_react[-1] + tail_s[1:]]))
+    shed = speed_mps - v_left
+    moved = braking_s - shed * braking_t        # increases while v(t) > shed: until I stand
+    k = int(np.argmax(moved))
+    b_t, b_s = braking_t[:k + 1].astype(float), moved[:k + 1].astype(float)
+    if 0 < k < len(moved) - 1:
+        # the stop between samples: the vertex of the parabola through the three around it
+        (t1, t2, t3), (s1, s2, s3) = braking_t[k - 1:k + 2], moved[k - 1:k + 2]
+        den = (t1 - t2) * (t1 - t3) * (t2 - t3)
+        a2 = (t3 * (s2 - s1) + t2 * (s1 - s3) + t1 * (s3 - s2)) / den
+        a1 = (t3 * t3 * (s1 - s2) + t2 * t2 * (s3 - s1) + t1 * t1 * (s2 - s3)) / den
+        if a2 < 0.0:
+            t_v = -a1 / (2.0 * a2)
+            if t1 < t_v < t3:
+                c0 = s2 - a1 * t2 - a2 * t2 * t2
+                b_t = np.append(b_t[:-1], [t_v]) if t_v < t2 else np.append(b_t, [t_v])
+                b_s = np.append(b_s[:-1], [c0 + a1 * t_v + a2 * t_v * t_v]) if t_v < t2 \
+                    else np.append(b_s, [c0 + a1 * t_v + a2 * t_v * t_v])
+    b_s = np.maximum.accumulate(b_s - b_s[0])
+    return (np.concatenate([t_react, reaction_time_s + b_t[1:] - b_t[0]]),
+            np.concatenate([s_react, s_react[-1] + b_s[1:]]))
 
 
 def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: DecisionConfig,
@@ -518,6 +551,15 @@ def standing_speed_mps(own: Own, config: DecisionConfig) -> float:
     return min(max(0.1, config.uncertainty_sigmas * own.speed_std_mps), 0.5)
 
 
+def accelerating_now_mps2(own: Own, config: DecisionConfig) -> float:
+    """The acceleration my estimate shows with confidence (k sigma less still above
+    ``braking_under_way_mps2``), or 0: held for t_r like a braking under way."""
+    if not math.isfinite(own.accel_mps2):
+        return 0.0
+    sure = own.accel_mps2 - config.uncertainty_sigmas * own.accel_std_mps2
+    return own.accel_mps2 if sure > config.braking_under_way_mps2 else 0.0
+
+
 def braking_now_mps2(own: Own, config: DecisionConfig) -> float:
     """The deceleration my estimate shows with confidence (k sigma less), or 0 when it shows
     none beyond ``braking_under_way_mps2``."""
@@ -562,12 +604,17 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         braking_t, braking_s = constant_braking(
             v, v * v / (2.0 * braking_distance_m) if braking_distance_m > 0.0 else math.inf)
     a_now = braking_now_mps2(own, config)
-    my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_now)
+    a_held = a_now if a_now < 0.0 or v == 0.0 else accelerating_now_mps2(own, config)
+    my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_held)
     held = constant_braking(v, -a_now) if a_now < 0.0 else None      # the braking under way, to a stop
+    # ... as the estimate has it (not k sigma less): whether it stops short is judged on the
+    # best estimate (a driver drawing up behind a queue firms up his braking; k sigma less
+    # of a 1 s mean judged him a metre or more too long)
+    held_best = constant_braking(v, -own.accel_mps2) if a_now < 0.0 else None
     normal_rate = max(config.normal_braking_mps2, -a_now)    # a planned stop: at least as firm as now
     normal = constant_braking(v, normal_rate) if config.normal_braking_mps2 > 0.0 else None
     reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
-    terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_now < 0.0 else braking_distance_m,
+    terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_held != 0.0 else braking_distance_m,
                  reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,
                  reaction_time_s=config.reaction_time_s)
     horizon = float(my_s[-1]) + config.max_tram_speed_mps * 10.0 + 100.0
@@ -614,27 +661,35 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         ahead = p.collision_type == TYPE_REAR_END and p.other_speed_mps >= 0.0  # stands or drives away
         notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
 
-        def short_of(t_s: np.ndarray, s_s: np.ndarray, widened: bool = True) -> bool:
+        def short_of(t_s: np.ndarray, s_s: np.ndarray, widen_m: float | None = None) -> bool:
             return min_separation(p, t_s, s_s, config, own.length_m) - lookahead \
-                - (widen if widened else 0.0) - config.safety_margin_m > 0.0
+                - (widen if widen_m is None else widen_m) - config.safety_margin_m > 0.0
+
+        applied = widen
 
         if ahead and normal is not None:
             # Deployed, a tram ahead that stands or drives away: a braking under way that stops
             # short (on the best estimate: the widening would put every stop 1.5-3 m behind a
             # tram inside it) or ends before a warning could be acted on (t_r) is left alone;
             # the tone needs eq. 3 (widened) and that a planned stop begun now would not do.
-            # While the driver brakes, on the best estimate throughout: he attends to it; the
-            # widening is for a driver who does not.
+            # A braking that will not stop short is judged on eq. 3 widened by
+            # braking_uncertainty_sigmas instead (he attends to the gap, but his braking may
+            # be aimed at a platform beyond the tram): on the best estimate, 6 of 25
+            # conflicts of a city sweep were warned 0.1-1.4 s after the last moment, the gap
+            # 1-2.5 m long and the speed 0.2-0.3 m/s low; widened by the full k sigma, every
+            # queue drawn up to from 30 km/h at 1 m/s2 was warned.
             # But a planned stop holds the tone no later than eq. 3 on the best estimate: past
             # that last moment a driver who has not braked (t_r, then the predicted braking)
             # could no longer stop short, and below ~30 km/h a normal stop needs less room
             # than that driver does.
             if held is not None:
-                margin += widen
-            best_margin = margin if held is not None else margin + widen
-            if held is not None and (short_of(*held, widened=False) or v / -a_now <= config.reaction_time_s):
+                k = config.uncertainty_sigmas
+                applied = widen * config.braking_uncertainty_sigmas / k if k > 0.0 else 0.0
+                margin += widen - applied
+            best_margin = margin + applied
+            if held_best is not None and (short_of(*held_best, widen_m=0.0) or v / -a_now <= config.reaction_time_s):
                 level = LEVEL_NONE
-            elif margin <= 0.0 and (best_margin <= 0.0 or not short_of(*normal, widened=held is None)):
+            elif margin <= 0.0 and (best_margin <= 0.0 or not short_of(*normal, widen_m=applied)):
                 level = LEVEL_WARNING
             elif margin <= 0.0:
                 level = LEVEL_CAUTION
@@ -664,6 +719,8 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             notes.append(f'standing short of the merge with tram {p.station_id}')
         if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')
+        elif a_held > 0.0:
+            notes.append(f'picking up speed (+{a_held:.1f} m/s2)')
         o = by_id[p.station_id]
         if not o.verified:
             # anyone can send an unsigned CAM: it may make the driver look, never brake
@@ -677,7 +734,7 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
-                        driver_braking=a_now < 0.0, **dict(terms, safety_margin_m=config.safety_margin_m + widen))
+                        driver_braking=a_now < 0.0, **dict(terms, safety_margin_m=config.safety_margin_m + applied))
 
     # the highest level decides (an unverified tram's capped one may not hide a real conflict),
     # then the smallest margin; a tram on two candidate paths counts once, at its worst

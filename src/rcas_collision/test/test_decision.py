@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from pyproj import Geod
 
@@ -21,7 +22,9 @@ from rcas_collision.decision import (
     Other,
     Own,
     WarningLatch,
+    constant_braking,
     decide,
+    my_trajectory,
 )
 from rcas_common.track_map import Leg, TrackMap, default_map_path
 
@@ -266,6 +269,79 @@ def test_a_driver_already_braking_is_judged_on_that_braking(depot):
     # an acceleration within its noise of zero is no braking
     d = decide(replace(holding, accel_mps2=-0.2, accel_std_mps2=0.2), d_br, True, [leader], depot, cfg)
     assert d.reaction_distance_m == pytest.approx(10.0) and 'braking' not in d.status
+
+
+def ramp_braking(v0, decel=2.0, ramp_s=0.6, dt=0.01):
+    """(t, s) of a braking whose deceleration builds up linearly over ramp_s (zero initial
+    torque), sampled every 0.1 s as the braking node publishes it."""
+    t, s, v, ts, ss = 0.0, 0.0, v0, [0.0], [0.0]
+    while v > 0.0:
+        a = decel * min(t / ramp_s, 1.0)
+        v_next = max(v - a * dt, 0.0)
+        s, t, v = s + 0.5 * (v + v_next) * dt, t + dt, v_next
+        if abs(t / 0.1 - round(t / 0.1)) < 1e-6 or v == 0.0:
+            ts.append(t)
+            ss.append(s)
+    return np.array(ts), np.array(ss)
+
+
+@pytest.mark.parametrize('v0, accel', [(5.0, -0.5), (10.0, -1.13), (14.0, -2.0)])
+def test_braking_after_a_braking_under_way_builds_up_again(v0, accel):
+    # Held for t_r, then the predicted braking from the speed that leaves, its build-up
+    # included: the prediction's own stopping distance from that speed, as eq. 3's d_br(v)
+    # and a driver who then brakes. (Its tail below that speed, as if the brakes were built
+    # up already, stopped v * ramp / 2 short: 0.7-3 m.)
+    t, s = ramp_braking(v0)
+    my_t, my_s = my_trajectory(v0, 1.0, t, s, accel)
+    v_left = v0 + accel
+    wanted = v0 + 0.5 * accel + ramp_braking(v_left)[1][-1]
+    assert my_s[-1] == pytest.approx(wanted, abs=0.05)
+    assert np.all(np.diff(my_t) > 0.0) and np.all(np.diff(my_s) >= 0.0)
+    assert my_s[10] == pytest.approx(v0 + 0.5 * accel, abs=1e-9)   # the reaction time's end
+
+
+def test_a_tram_picking_up_speed_goes_on_until_the_driver_reacts(depot):
+    # 10 m/s, accelerating at 1 m/s2: 10.5 m in t_r, then 1.3 m/s2 from 11 m/s: 46.5 m
+    t, s = constant_braking(10.0, 1.3)
+    my_t, my_s = my_trajectory(10.0, 1.0, t, s, 1.0)
+    assert my_s[10] == pytest.approx(10.5) and my_s[-1] == pytest.approx(10.5 + 121.0 / 2.6, abs=0.01)
+    # ... and with the build-up of a real prediction: its own stopping distance from 11 m/s,
+    # within 0.3 m on the safe side (the last deceleration from the prediction's last step)
+    t, s = ramp_braking(10.0)
+    exact = 10.5 + ramp_braking(11.0)[1][-1]
+    assert exact <= my_trajectory(10.0, 1.0, t, s, 1.0)[1][-1] <= exact + 0.3
+    # the decision holds it when the estimate shows it beyond its noise: 60 m ahead, eq. 3
+    # with the speed held (10 + 38.5 + 1) leaves 10.5 m, picking up speed only 1.5 m
+    cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, uncertainty_sigmas=2.0, caution_time_s=0.5)
+    me = Own(100.0, 'depot_1', 500.0, 10.0, 1, True, accel_mps2=1.0, accel_std_mps2=0.1)
+    leader = other_at(depot, 500.0 + 60.0 + 15.1)
+    d = decide(me, 100.0 / 2.6, True, [leader], depot, cfg)
+    assert d.margin_m == pytest.approx(60.0 - 10.5 - 121.0 / 2.6 - 1.0, abs=0.05)
+    assert d.level == LEVEL_CAUTION and 'picking up speed (+1.0 m/s2)' in d.status
+    noisy = replace(me, accel_std_mps2=0.5)     # 1 - 2 * 0.5 < 0.2: not beyond its noise
+    assert decide(noisy, 100.0 / 2.6, True, [leader], depot, cfg).margin_m == pytest.approx(10.5, abs=0.05)
+
+
+def test_a_braking_under_way_that_will_not_do_is_judged_widened(depot):
+    """A driver braking gently for a stop beyond a standing tram: eq. 3 widened by
+    braking_uncertainty_sigmas (his braking may be aimed past the tram)."""
+    cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, normal_braking_mps2=1.3, uncertainty_sigmas=2.0,
+                         braking_uncertainty_sigmas=1.0)
+    me = Own(100.0, 'depot_1', 500.0, 10.0, 1, True, position_std_m=1.0, accel_mps2=-1.0, accel_std_mps2=0.05)
+    d_br = 100.0 / (2 * 2.0)
+    # held -0.9 m/s2 for t_r: 9.55 m, then 2 m/s2 from 9.1 m/s: 20.7 m; d_s 1 m, widened by
+    # 1 sigma (1 m), not 2; the braking held stops after 55.6 m, a planned stop (1.3 m/s2) 38.5 m
+    for rear, level in ((36.0, LEVEL_NONE), (33.0, LEVEL_NONE), (32.0, LEVEL_WARNING), (31.0, LEVEL_WARNING)):
+        d = decide(me, d_br, True, [other_at(depot, 500.0 + rear + 15.1)], depot, cfg)
+        assert d.level == level, rear
+        assert d.margin_m == pytest.approx(rear - 30.25 - 2.0, abs=0.05)
+        assert d.safety_margin_m == pytest.approx(2.0, abs=0.01)
+    # on the best estimate (0 sigma, the node's default) 32 m is left alone
+    best = replace(cfg, braking_uncertainty_sigmas=0.0)
+    assert decide(me, d_br, True, [other_at(depot, 500.0 + 32.0 + 15.1)], depot, best).level == LEVEL_NONE
+    # ... and a braking that stops short on the best estimate is left alone
+    firm = replace(me, accel_mps2=-1.6)    # held to a stop: 10 * 10 / 3.0 = 33.3 m
+    assert decide(firm, d_br, True, [other_at(depot, 500.0 + 35.0 + 15.1)], depot, cfg).level == LEVEL_NONE
 
 
 def test_cannot_judge_from_an_invalid_state_or_prediction(depot):

@@ -196,13 +196,14 @@ def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopp
 
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
              system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
-             trace: dict[int, list[TraceRow]] | None = None) -> TaskResult:
+             trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
     run with the system is given those (``given``), at the same moments to the same trams,
     so both meet the same hazards however the warnings change the traffic afterwards.
-    With ``trace``, every tram's ticks are appended to it (station id: rows)."""
+    With ``trace``, every tram's ticks are appended to it (station id: rows); ``until_s``
+    ends the run early (to look at one moment: the draws are those of the whole task)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -245,7 +246,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
         dist = np.hypot(nodes[:, 0] - x, nodes[:, 1] - y)
         j = int(np.argmin(dist))
         return j if dist[j] < JUNCTION_M else -1
-    while traffic.t < spec.duration_s - 1e-9:
+    end_s = spec.duration_s if until_s is None else min(until_s, spec.duration_s)
+    while traffic.t < end_s - 1e-9:
         t = traffic.t
         scored = t >= spec.warmup_s
         while ev and ev[0][0] <= t + 1e-9:

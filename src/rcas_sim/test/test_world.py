@@ -31,6 +31,13 @@ def test_two_lines_for_a_minute(ostrava):
     kinds = [(e.t, e.tram, e.kind) for e in with_system.hazards if e.kind == 'sudden_stop']
     assert kinds and kinds == [(e.t, e.tram, e.kind) for e in without.hazards if e.kind == 'sudden_stop']
     assert without.decisions == 0 and without.cams_sent == 0
+    # a run stopped early (to look at one moment) is the same run up to then: the draws are
+    # those of the whole task
+    short = run_task(track_map, lines, spec, until_s=40.0)
+    assert short.tram_hours == pytest.approx(with_system.tram_hours * 20.0 / 40.0, rel=0.1)
+    early = [(e.t, e.tram, e.kind) for e in with_system.hazards if e.t < 40.0 - 1e-9]
+    assert [(e.t, e.tram, e.kind) for e in short.hazards] == early
+    assert [(e.t, e.tram) for e in short.warnings] == [(e.t, e.tram) for e in with_system.warnings if e.t < 40.0]
 
 
 def test_the_last_moment_lets_a_braking_under_way_go_on_for_the_reaction_time():
