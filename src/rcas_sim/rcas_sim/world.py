@@ -117,6 +117,35 @@ class TraceRow:
     started: tuple[str, int] | None = None   # the chain (re)started this tick on (track, direction)
 
 
+@dataclass(frozen=True)
+class WatchRow:
+    """One watched tram's tick: the truth, its estimate, the CAM it last heard of the tram
+    ahead (truly ahead), and what it decided (to explain one conflict)."""
+
+    t: float
+    speed_mps: float               # true
+    accel_mps2: float
+    gap_m: float                   # true: my front to the rear of the tram ahead
+    ahead: int                     # its station id (0: none)
+    distracted: bool               # the driver does not brake for the tram ahead
+    est_track: str
+    est_gap_s_m: float             # the estimate's s on its track
+    est_speed_mps: float
+    est_accel_mps2: float
+    branch_probability: float
+    position_std_m: float
+    cam_age_s: float               # of the last CAM heard from the tram ahead (nan: none)
+    cam_speed_mps: float
+    level: int
+    judged: bool
+    judged_gap_m: float            # the decision's gap to the tram it judged worst
+    margin_m: float
+    braking_m: float
+    reaction_m: float
+    safety_m: float                # d_s plus the uncertainty widening applied
+    status: str
+
+
 @dataclass
 class TaskResult:
     spec: dict
@@ -137,6 +166,22 @@ class TaskResult:
     applied: list[tuple[float, int, str, float]] = field(default_factory=list)   # hazards at opportunities
     wall_s: float = 0.0
     cpu_s: float = 0.0
+
+
+def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chain: TramChain, d) -> WatchRow:
+    gap, j, _ = traffic.ahead(i)
+    ahead = sid[j] if j >= 0 else 0
+    cam = chain.others.get(ahead)
+    nan = math.nan
+    return WatchRow(
+        t, m.v, m.a, gap, ahead, t < m.distracted_until and not m.warned,
+        est.track_id if est is not None else '', est.s_m if est is not None else nan,
+        est.speed_mps if est is not None else nan, est.acceleration_mps2 if est is not None else nan,
+        est.branch_probability if est is not None else nan,
+        math.sqrt(max(est.covariance[0], 0.0)) if est is not None else nan,
+        t - cam.t if cam is not None else nan, cam.speed_mps if cam is not None else nan,
+        d.level, d.judged, d.gap_m, d.margin_m, d.braking_distance_m, d.reaction_distance_m,
+        d.safety_margin_m, d.status)
 
 
 def _poisson_times(rng: np.random.Generator, rate_per_h: float, t0: float, t1: float) -> list[float]:
@@ -196,14 +241,16 @@ def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopp
 
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
              system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
-             trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None) -> TaskResult:
+             trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None,
+             watch: dict[int, list[WatchRow]] | None = None) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
     run with the system is given those (``given``), at the same moments to the same trams,
     so both meet the same hazards however the warnings change the traffic afterwards.
     With ``trace``, every tram's ticks are appended to it (station id: rows); ``until_s``
-    ends the run early (to look at one moment: the draws are those of the whole task)."""
+    ends the run early (to look at one moment: the draws are those of the whole task);
+    ``watch`` (station id: rows) records those trams' truth, estimate and decision per tick."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -318,6 +365,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         t, None if fix is None else (float(fix[0]), float(fix[1])), speed, accel,
                         tuple(heard.get(i, ())), d.level, d.judged, d.collision_type, d.other_station_id,
                         d.status, started))
+                if watch is not None and sid[i] in watch:
+                    watch[sid[i]].append(_watch_row(t, m, traffic, i, sid, est, chains[i], d))
                 node = junction_of(x, y)
                 if scored:
                     out.decisions += 1

@@ -1,0 +1,134 @@
+"""One conflict of an assessment, tick by tick: why was the warning late, or missing?
+
+    python -m rcas_sim.explain --out out/assess                 # every missed conflict of a sweep
+    python -m rcas_sim.explain --out out/assess --seed 7 --tram 10003 [--window-s 10]
+
+The task is run again from its spec (``OUT/tasks/task_SEED.json``): the run without the
+system for the conflict and its last moment, then the run with it up to the conflict,
+watching the tram that ran into the other. Per tick it prints the truth (speed,
+acceleration, gap to the tram ahead, whether the driver attends to it), the estimate, the
+age of the last CAM heard from the tram ahead, and the decision's terms. The numbers to
+read: the decision's gap against the true one, and its margin at the last moment.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task
+
+CONFLICT_WINDOW_S = 60.0   # as the assessment: a warning this long before a conflict is its warning
+
+
+@dataclass(frozen=True)
+class Explanation:
+    spec: TaskSpec
+    tram: int
+    other: int
+    t: float                 # the collision in the run without the system
+    kind: str
+    last_moment_s: float
+    warned_at_s: float       # the first WARNING of the tram within the window before (nan: none)
+    collided: bool           # with the system
+    rows: tuple[WatchRow, ...]
+
+    @property
+    def lead_s(self) -> float:
+        return self.last_moment_s - self.warned_at_s
+
+
+def spec_of(task: dict) -> TaskSpec:
+    """The TaskSpec a task file was run with."""
+    s = dict(task['spec'])
+    s['hazards'] = Hazards(**s['hazards'])
+    s['faults'] = Faults(**s['faults'])
+    s['refs'] = tuple(s.get('refs', ()))
+    return TaskSpec(**s)
+
+
+def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
+            window_s: float = 10.0) -> Explanation:
+    """Run the task again and watch ``tram`` in its conflict (the first one it ran into at or
+    after ``t - 1`` s; the first of the task when ``t`` is None)."""
+    without = run_task(track_map, lines, spec, system=False)
+    found = [c for c in without.conflicts if c['tram'] == tram and (t is None or c['t'] >= t - 1.0)]
+    if not found:
+        raise ValueError(f'tram {tram} ran into no tram in the task of seed {spec.seed}'
+                         + (f' at or after {t - 1.0:.1f} s' if t is not None else ''))
+    c = found[0]
+    watch: dict[int, list[WatchRow]] = {tram: []}
+    with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 1.0, watch=watch)
+    warned = [w.t for w in with_system.warnings if w.tram == tram and c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5]
+    collided = any({e.tram, e.other} == {c['tram'], c['other']} for e in with_system.collisions)
+    rows = tuple(r for r in watch[tram] if r.t >= c['t'] - window_s)
+    return Explanation(spec, tram, c['other'], c['t'], c['kind'], c['last_moment_s'],
+                       warned[0] if warned else math.nan, collided, rows)
+
+
+def _f(x: float, digits: int = 1) -> str:
+    return f'{x:.{digits}f}' if math.isfinite(x) else '—'
+
+
+def table(e: Explanation, every_s: float = 0.5) -> str:
+    """The explanation as text: a header and a row per ``every_s`` (every tick within 1 s of
+    the last moment and of the first warning)."""
+    head = (f'seed {e.spec.seed}: tram {e.tram} ran into {e.other} ({e.kind}) at {e.t:.1f} s without the system; '
+            f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
+            f'{"collided" if e.collided else "no collision"} with it')
+    lines = [head, '| t | v | a | gap | attends | est track | est v | est a | p | σ_s | CAM age | level | '
+                   'judged gap | margin | d_br | reaction | d_s+widen | status |',
+             '|' + '---|' * 18]
+    keys = [x for x in (e.last_moment_s, e.warned_at_s) if math.isfinite(x)]
+    for r in e.rows:
+        near = any(abs(r.t - k) <= 1.0 + 1e-9 for k in keys)
+        if not near and abs(r.t / every_s - round(r.t / every_s)) > 1e-6:
+            continue
+        lines.append(
+            f'| {r.t:.1f} | {r.speed_mps:.2f} | {r.accel_mps2:+.2f} | {_f(r.gap_m)} | {"no" if r.distracted else "yes"} '
+            f'| {r.est_track} | {_f(r.est_speed_mps, 2)} | {_f(r.est_accel_mps2, 2)} | {_f(r.branch_probability, 2)} '
+            f'| {_f(r.position_std_m, 2)} | {_f(r.cam_age_s)} | {r.level}{"" if r.judged else " (degraded)"} '
+            f'| {_f(r.judged_gap_m)} | {_f(r.margin_m)} | {_f(r.braking_m)} | {_f(r.reaction_m)} | {_f(r.safety_m)} '
+            f'| {r.status} |')
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m rcas_sim.explain', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--out', type=Path, required=True, help='the assessment directory (tasks/, conflicts.csv)')
+    ap.add_argument('--seed', type=int, help='the task (default: every missed conflict of conflicts.csv)')
+    ap.add_argument('--tram', type=int, help='the tram that ran into the other (with --seed)')
+    ap.add_argument('--t', type=float, help='about when (with --seed; default its first conflict)')
+    ap.add_argument('--window-s', type=float, default=10.0)
+    args = ap.parse_args(argv)
+    if args.seed is not None and args.tram is None:
+        ap.error('--seed needs --tram')
+    if args.seed is not None:
+        wanted = [(args.seed, args.tram, args.t)]
+    else:
+        with (args.out / 'conflicts.csv').open() as f:
+            wanted = [(int(r['seed']), int(r['tram']), float(r['t'])) for r in csv.DictReader(f)
+                      if r['missed'] == 'True']
+        if not wanted:
+            print(f'no missed conflict in {args.out / "conflicts.csv"}')
+            return 0
+    from rcas_sim.assess import _network
+
+    track_map, lines = _network()
+    for seed, tram, t in wanted:
+        task = args.out / 'tasks' / f'task_{seed}.json'
+        if not task.exists():
+            print(f'{task}: no such task', file=sys.stderr)
+            return 1
+        e = explain(track_map, lines, spec_of(json.loads(task.read_text())), tram, t, args.window_s)
+        print(table(e), end='\n\n', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

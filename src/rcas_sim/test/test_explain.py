@@ -1,0 +1,51 @@
+"""Explaining one conflict of a task: the watched tram's ticks against the task's own results
+(Ostrava OSM, ODbL, from ../shared/data; skipped where it is absent)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict
+
+import pytest
+
+from rcas_common.paths import ostrava_map_path
+from rcas_sim.explain import explain, main, spec_of, table
+from rcas_sim.world import Hazards, TaskSpec, run_task
+
+OSTRAVA = ostrava_map_path()
+pytestmark = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
+
+# two lines, every approach by an inattentive driver: tram 10111 runs into 10005 at 48.8 s
+SPEC = TaskSpec(seed=6, duration_s=90.0, warmup_s=20.0, refs=('1', '11'),
+                hazards=Hazards(inattentive_per_approach=1.0, sudden_stop_per_followed=1.0))
+
+
+def test_a_conflict_explained_tick_by_tick(ostrava, tmp_path):
+    track_map, lines = ostrava
+    e = explain(track_map, lines, SPEC, 10111, window_s=8.0)
+    assert (e.tram, e.other, e.kind, e.t) == (10111, 10005, 'rear', 48.8)
+    assert e.last_moment_s == pytest.approx(46.5, abs=0.05)
+    # the rows are the watched tram's ticks, 10 Hz, over the window up to the collision's time + 1 s
+    ts = [r.t for r in e.rows]
+    assert ts[0] == pytest.approx(48.8 - 8.0, abs=0.05) and ts[-1] == pytest.approx(49.7, abs=0.05)
+    assert all(b - a == pytest.approx(0.1, abs=1e-6) for a, b in zip(ts, ts[1:]))
+    # they are the truth of the run with the system: its warnings are the tram's levels rising
+    with_system = run_task(track_map, lines, SPEC, given=run_task(track_map, lines, SPEC, system=False).applied,
+                           until_s=49.8)
+    onsets = [w.t for w in with_system.warnings if w.tram == 10111 and w.t >= ts[0]]
+    rising = [b.t for a, b in zip(e.rows, e.rows[1:]) if b.level == 2 and a.level < 2]
+    assert rising == onsets
+    if onsets:
+        assert e.warned_at_s == pytest.approx(onsets[0]) and math.isfinite(e.lead_s)
+    gap_rows = [r for r in e.rows if r.ahead == 10005]
+    assert gap_rows and all(math.isfinite(r.gap_m) and r.speed_mps >= 0.0 for r in gap_rows)
+    text = table(e)
+    assert text.startswith('seed 6: tram 10111 ran into 10005 (rear) at 48.8 s') and '| 46.5 |' in text
+    # ... and from a sweep's directory, as a user runs it
+    (tmp_path / 'tasks').mkdir()
+    (tmp_path / 'tasks' / 'task_6.json').write_text(json.dumps({'spec': asdict(SPEC)}))
+    assert spec_of({'spec': asdict(SPEC)}) == SPEC
+    assert main(['--out', str(tmp_path), '--seed', '6', '--tram', '10111', '--window-s', '2']) == 0
+    with pytest.raises(ValueError, match='ran into no tram'):
+        explain(track_map, lines, SPEC, 10005)
