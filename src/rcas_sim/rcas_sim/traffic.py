@@ -109,6 +109,7 @@ class Motion:
     skip_merge: int = -1             # the merge (its index on the path) whose signal the driver runs
     stand_s: float = 0.0             # after an emergency stop, stands this long
     warned: bool = False             # an inattentive driver, once warned, drives on sight again
+    hold_until: float = -math.inf    # the tone sounds: the driver does not pick up speed until then
     extra: dict = field(default_factory=dict)
 
 
@@ -331,6 +332,10 @@ class Traffic:
         return target, behind_standing
 
     def _accel(self, i: int) -> float:
+        a = self._driven(i)
+        return min(a, 0.0) if self.t < self.motion[i].hold_until else a
+
+    def _driven(self, i: int) -> float:
         p, m, dr = self.plans[i], self.motion[i], self.plans[i].driver
         if m.crashed:
             return 0.0
@@ -384,6 +389,11 @@ class Traffic:
         m.brake_until_stop_at = min(m.brake_until_stop_at, self.t + reaction_time_s)
         m.warned_decel_mps2 = decel_mps2
         m.warned = True
+
+    def hold(self, i: int, until_s: float) -> None:
+        """Tram i's WARNING still sounds: its driver, braked or standing, does not move off or
+        pick up speed until then (the warning's onset made him brake: :meth:`warn`)."""
+        self.motion[i].hold_until = max(self.motion[i].hold_until, until_s)
 
     def advance(self, dt: float = DT_S) -> None:
         if self._merges and any(self._merges):

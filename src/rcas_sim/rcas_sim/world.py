@@ -21,7 +21,7 @@ error correlated over 30 s (Gauss-Markov, 2 m per axis, plus 0.5 m white), tacho
 (0.2 m/s), IMU 10 Hz (0.3 m/s^2). Drivers react to a WARNING after a log-normal reaction
 time (median 0.9 s, 10 % above 1.3 s), then brake as the decision assumes they do: the
 tram type's braking (the braking model's stopping distance at that speed, as a constant
-deceleration).
+deceleration); while it sounds they do not move off or pick up speed.
 """
 
 from __future__ import annotations
@@ -379,6 +379,10 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 if d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING:
                     v_w = max(m.v, 0.1)
                     traffic.warn(i, reaction_time_s(rng), v_w * v_w / (2.0 * max(stopping_m(v_w), 0.1)))
+                if d.level == LEVEL_WARNING:
+                    # nobody moves off while the tone sounds (a driver who did ran into a tram
+                    # standing in a merge's fouling zone, warned of it for 11 s)
+                    traffic.hold(i, t + DT_S + 1e-6)
                 if rising and scored:
                     gap, j, _ = traffic.ahead(i)
                     # what the decision judged against the truth: its type and other tram, my

@@ -75,6 +75,29 @@ def test_an_inattentive_driver_runs_into_the_tram_ahead_unless_warned(depot):
     assert 0.0 < warned.ahead(1)[0] < 20.0
 
 
+def test_a_warned_driver_does_not_move_off_while_the_tone_sounds(depot):
+    route = straight(depot)
+    plans = [TramPlan(1, route, 100.0, driver=DRIVER)]
+    for sounding, moved in ((False, True), (True, False)):
+        traffic = Traffic(depot, plans)
+        run(traffic, 20.0)                          # at line speed
+        traffic.warn(0, reaction_time_s=1.0)
+        while traffic.motion[0].v > 0.0 or traffic.t < 22.0:
+            if sounding:
+                traffic.hold(0, traffic.t + 0.1 + 1e-6)
+            traffic.advance()
+        stopped_at = traffic.motion[0].d
+        for _ in range(50):                         # 5 s more, the tone still on (or not)
+            if sounding:
+                traffic.hold(0, traffic.t + 0.1 + 1e-6)
+            traffic.advance()
+        assert (traffic.motion[0].d > stopped_at + 1.0) == moved
+    # the tone ends: he drives on
+    for _ in range(50):
+        traffic.advance()
+    assert traffic.motion[0].v > 0.0
+
+
 def merge_routes(net: TrackMap) -> tuple[Route, Route]:
     """Two paths merging at the approach track's end (the switch driven backwards)."""
     a_len = net.tracks['approach'].length_m
