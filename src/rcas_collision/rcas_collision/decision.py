@@ -622,17 +622,18 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     for o in others:
         (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
     placed: list[Placed] = []
+    lost_note = ''
     for tid, s, direction, _ in places:
         here = replace(own, track_id=tid, s_m=s, direction=direction)
         paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
         placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh) if p is not None]
         lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
                          and place(o, here, track_map, config, horizon, paths) is not None]
-        if lost_relevant:
+        if lost_relevant and not lost_note:
             ids = ', '.join(str(o.station_id) for o in lost_relevant)
-            return Decision(LEVEL_NONE, TYPE_NONE, False,
-                            f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s',
-                            **terms)
+            lost_note = f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s'
+    if lost_note and not placed:
+        return Decision(LEVEL_NONE, TYPE_NONE, False, lost_note, **terms)
     if not placed:
         return Decision(LEVEL_NONE, TYPE_NONE, True, '; '.join(
             x for x in ('no tram on my paths ahead', branch_note) if x), **terms)
@@ -743,6 +744,15 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         if d.other_station_id not in seen:
             seen.add(d.other_station_id)
             each.append(d)
+    if lost_note:
+        # A lost tram that matters leaves me unable to say all is clear (degraded), but not
+        # unable to warn of a tram whose CAMs are fresh: a degraded decision had hidden an
+        # inattentive driver's run into the tram ahead (city seed 1, 180.9 s), its CAMs
+        # 0.3-0.8 s old, for the 12 s a third tram was lost.
+        worst = each[0]
+        if worst.level == LEVEL_NONE:
+            return Decision(LEVEL_NONE, TYPE_NONE, False, lost_note, **terms)
+        return replace(worst, others=tuple(each), status='; '.join(x for x in (worst.status, lost_note) if x))
     return replace(each[0], others=tuple(each))
 
 

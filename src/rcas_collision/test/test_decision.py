@@ -131,6 +131,15 @@ def test_lost_tram_that_matters_degrades_the_decision(depot):
     # a lost tram on another track does not
     d = decide(own(t=110.0), 29.0, True, [other_at(depot, 600.0, t=100.0, lateral=4.0)], depot, CFG)
     assert d.judged
+    # ... nor does a lost tram hide one whose CAMs are fresh and which I cannot stop short of
+    near = other_at(depot, 500.0 + 30.0 + 15.1, t=110.0, sid=3)      # eq. 3 needs 10 + 29 m
+    d = decide(own(t=110.0), 29.0, True, [other_at(depot, 600.0, t=100.0), near], depot, CFG)
+    assert d.judged and d.level == LEVEL_WARNING and d.other_station_id == 3
+    assert d.status == 'tram 2 lost: no CAM for 10.0 s'
+    # ... while one that is clear of me leaves the decision degraded: all is not known clear
+    clear = other_at(depot, 500.0 + 200.0 + 15.1, t=110.0, sid=3)
+    d = decide(own(t=110.0), 29.0, True, [other_at(depot, 600.0, t=100.0), clear], depot, CFG)
+    assert not d.judged and d.level == LEVEL_NONE and 'tram 2 lost' in d.status
 
 
 def test_a_stale_cam_is_widened_by_what_the_tram_can_have_done_since(depot):
