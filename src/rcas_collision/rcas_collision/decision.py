@@ -463,9 +463,9 @@ def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarra
             t_v = -a1 / (2.0 * a2)
             if t1 < t_v < t3:
                 c0 = s2 - a1 * t2 - a2 * t2 * t2
-                b_t = np.append(b_t[:-1], [t_v]) if t_v < t2 else np.append(b_t, [t_v])
-                b_s = np.append(b_s[:-1], [c0 + a1 * t_v + a2 * t_v * t_v]) if t_v < t2 \
-                    else np.append(b_s, [c0 + a1 * t_v + a2 * t_v * t_v])
+                keep = k if t_v < t2 else k + 1     # the vertex replaces the sample past it
+                b_t = np.append(braking_t[:keep], t_v).astype(float)
+                b_s = np.append(moved[:keep], c0 + a1 * t_v + a2 * t_v * t_v).astype(float)
     b_s = np.maximum.accumulate(b_s - b_s[0])
     return (np.concatenate([t_react, reaction_time_s + b_t[1:] - b_t[0]]),
             np.concatenate([s_react, s_react[-1] + b_s[1:]]))

@@ -21,9 +21,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from rcas_sim.assess import CONFLICT_WINDOW_S
 from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task
-
-CONFLICT_WINDOW_S = 60.0   # as the assessment: a warning this long before a conflict is its warning
 
 
 @dataclass(frozen=True)
