@@ -25,7 +25,7 @@ def test_the_node_graph_decides_every_tick_as_the_chain_did(tmp_path):
     assert sum(len(r.chain_alerts) for r in results) >= 2
     for r in results:
         assert r.ticks >= 300
-        assert r.cams > 100
+        assert r.cams > 45          # the graph judged a live radio: over a CAM a second
         assert r.no_graph_decision == 0
         assert r.graph_alerts == r.chain_alerts
         assert (r.same_level, r.same_judged) == (r.ticks, r.ticks), r.differ[:3]

@@ -48,7 +48,7 @@
     cam_timeout_s: 5.0          # 1 Hz CAMs with 2-3 s gaps are normal; stale ones are widened
     on_sight_speed_mps: 3.0     # trams close up in a queue on sight: no warning of a tram ahead closed
     on_sight_max_speed_mps: 4.2 # in on slower than this, while I drive below 15 km/h
-    normal_braking_mps2: 1.3    # no WARNING tone while a planned stop at this rate still stops short
+    normal_braking_mps2: 1.3    # no WARNING tone while a planned stop at this rate still stops short (a tram ahead, a merge)
     braking_uncertainty_sigmas: 1.0   # while I brake, short of a tram ahead by 1 sigma of the gap, not 2
     lookahead_s: 0.1            # one decision period (0: the paper's eq. 3 exactly)
     stale_after_s: 1.5          # older CAMs are widened by what the tram can have done since

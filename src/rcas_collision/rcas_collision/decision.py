@@ -38,6 +38,7 @@ from rcas_common.track_map import MAX_TRAM_SPEED_MPS, Leg, Projection, TrackMap,
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
 TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON, TYPE_FLANK = 0, 1, 2, 3
+FLANK_CREEP_MPS = 1.0   # up to a merge's signal at this speed or less, a driver stops on sight
 
 
 class DecisionError(ValueError):
@@ -69,9 +70,10 @@ class DecisionConfig:
         braking_uncertainty_sigmas: While my estimate shows a braking that will not stop short
             of a tram ahead, eq. 3 is widened by this many sigma instead of k (0: on the best
             estimate; he attends to the gap).
-        normal_braking_mps2: A rear-end WARNING also needs that a normal stop begun now
-            (at this rate, no reaction time: a planned stop) would not stop short; while one
-            still would, eq. 3 gives a CAUTION (brake now). 0: eq. 3 alone.
+        normal_braking_mps2: A WARNING of a tram ahead (standing or driving away) or of a
+            merge also needs that a normal stop begun now (at this rate, no reaction time: a
+            planned stop, as at a signal) would not stop short; while one still would, eq. 3
+            gives a CAUTION (brake now). 0: eq. 3 alone.
     """
 
     reaction_time_s: float = 1.0
@@ -377,13 +379,19 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
             for k, leg in enumerate(its_path):
                 if leg.track_id in my_tracks and leg.track_id != proj.track_id:
                     d_mine, my_leg, my_path = my_tracks[leg.track_id]
+                    its_before = its_path[k - 1].track_id if k > 0 else proj.track_id
+                    j = next(i for i, m in enumerate(my_path) if m.track_id == leg.track_id)
+                    my_before = my_path[j - 1].track_id if j > 0 else leg.track_id
+                    if its_before == my_before:
+                        # it comes from my own track, behind me: it follows me (its decision
+                        # judges me ahead of it), it does not merge. Taken for a merge, a
+                        # tram behind me fouled the whole track (a 120 m zone) at every
+                        # switch ahead: a third of a city task's flank WARNINGs.
+                        break
                     # the merge: where its path enters the shared track; the conflict zone
                     # starts earlier, where the two tracks come within a tram's clearance
                     d_mine += abs(leg.s_from - my_leg.s_from)
-                    its_before = its_path[k - 1].track_id if k > 0 else proj.track_id
                     mine_foul = track_map.fouling_distance_m(my_path, d_mine, its_before)
-                    j = next(i for i, m in enumerate(my_path) if m.track_id == leg.track_id)
-                    my_before = my_path[j - 1].track_id if j > 0 else leg.track_id
                     its_foul = track_map.fouling_distance_m(its_path, d_other, my_before)
                     if standing and d_other - its_foul - widened > 0.0:
                         break
@@ -660,6 +668,9 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         sep, closing, lookahead, widen = judged(p)
         margin = sep - config.safety_margin_m
         ahead = p.collision_type == TYPE_REAR_END and p.other_speed_mps >= 0.0  # stands or drives away
+        # a place I stop short of as at a signal: the rear of a tram that stands or drives
+        # away, or a merge's fouling point
+        stop_point = ahead or p.collision_type == TYPE_FLANK
         notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
 
         def short_of(t_s: np.ndarray, s_s: np.ndarray, widen_m: float | None = None) -> bool:
@@ -668,8 +679,10 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
 
         applied = widen
 
-        if ahead and normal is not None:
-            # Deployed, a tram ahead that stands or drives away: a braking under way that stops
+        if stop_point and normal is not None:
+            # Deployed, a tram ahead that stands or drives away, or a merge, whose signal a
+            # driver stops at as he would behind a tram (4 in 10 of a city task's flank
+            # WARNINGs went to drivers creeping or braking up to one): a braking under way that stops
             # short (on the best estimate: the widening would put every stop 1.5-3 m behind a
             # tram inside it) or ends before a warning could be acted on (t_r) is left alone;
             # the tone needs eq. 3 (widened) and that a planned stop begun now would not do.
@@ -712,12 +725,16 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # I stand or close up on sight, and it does not come towards me: a queue at a stop
             level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
-        if v == 0.0 and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
+        creeping = v <= FLANK_CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
+        if (v == 0.0 or creeping) and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
             # I stand short of where my path fouls the other's (at a merge's signal): a tram
             # passing through cannot reach me and I cannot brake more. Had I overrun into
             # its clearance (gap 0), the passing tram would be warned of me as an obstacle.
+            # Creeping up to the signal, stopping short on the best estimate, is judged the
+            # same: the widening (3.5-4 m in a city task) is the GNSS's, not the driver's,
+            # who stops at the signal he sees within the half metre he needs.
             level = LEVEL_NONE
-            notes.append(f'standing short of the merge with tram {p.station_id}')
+            notes.append(f'{"standing" if v == 0.0 else "creeping"} short of the merge with tram {p.station_id}')
         if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')
         elif a_held > 0.0:

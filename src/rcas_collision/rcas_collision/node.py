@@ -73,8 +73,9 @@ class CollisionNode(ros.GuardedNode):
             'on_sight_max_speed_mps': (0.0, ros.float_param(
                 'On sight (a yard, a queue) only below this speed of mine (0: the paper)', 0.0, 10.0)),
             'normal_braking_mps2': (0.0, ros.float_param(
-                'A rear-end WARNING also needs that a normal stop at this rate, begun now, would not stop '
-                'short; until then eq. 3 gives a CAUTION (0: eq. 3 alone, the paper)', 0.0, 3.0)),
+                'A WARNING of a tram ahead or of a merge also needs that a normal stop at this rate, begun '
+                'now, would not stop short; until then eq. 3 gives a CAUTION (0: eq. 3 alone, the paper)',
+                0.0, 3.0)),
             'braking_under_way_mps2': (0.2, ros.float_param(
                 'My estimate decelerates harder than this (less k sigma): the trajectory keeps that '
                 'braking for t_r', 0.05, 3.0)),

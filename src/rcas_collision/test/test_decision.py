@@ -458,6 +458,37 @@ def test_standing_short_of_a_merge_i_am_not_warned_of_a_tram_passing_it(net):
     assert decide(replace(waiting, speed_mps=6.0), 20.0, True, [passing], net, cfg).level == LEVEL_WARNING
 
 
+def test_a_tram_following_me_is_no_flank_at_the_switch_ahead(net):
+    # It drives behind me on my own track and through the same trailing switch: it follows
+    # me (its own decision has me ahead of it), it does not merge into my path
+    me = Own(100.0, 'straight', 100.0, 8.0, -1, True)
+    for gap, speed in ((30.0, 10.0), (60.0, 14.0), (20.0, 4.0)):
+        d = decide(me, 30.0, True, [cam_on(net, 'straight', 100.0 + gap, -1, speed)], net, CFG)
+        assert d.judged and d.level == LEVEL_NONE and d.other_station_id == 0
+
+
+def test_braking_for_a_merge_signal_is_a_planned_stop(net):
+    # 7 m/s, braking at 1.2 m/s2 to stop 20 m on, 30 m short of my fouling point, while a
+    # tram passes through the merge: short on the best estimate, so no tone, though the
+    # widening (2 sigma of 4 m and 4 m: 11 m) is more than the 10 m I stop short by.
+    # Creeping up to the signal at 0.5 m/s, 2 m short, the same.
+    cfg = DecisionConfig(lookahead_s=0.0, uncertainty_sigmas=2.0, normal_braking_mps2=1.3,
+                         braking_uncertainty_sigmas=1.0)
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    passing = replace(cam_on(net, 'diverging', 60.0, -1, 8.0), position_std_m=4.0)
+    braking = Own(100.0, 'straight', foul + 30.0, 7.0, -1, True, position_std_m=4.0,
+                  accel_mps2=-1.2, accel_std_mps2=0.05)
+    d = decide(braking, 20.0, True, [passing], net, cfg)
+    assert d.collision_type == TYPE_FLANK and d.level == LEVEL_NONE and 'braking under way' in d.status
+    creeping = Own(100.0, 'straight', foul + 2.0, 0.5, -1, True, position_std_m=4.0)
+    d = decide(creeping, 0.1, True, [passing], net, cfg)
+    assert d.level == LEVEL_NONE and 'creeping short of the merge with tram 7' in d.status
+    # not braking at 7 m/s, 35 m short: t_r and d_br (27 m) stop short only on the best
+    # estimate, and a normal stop (18.8 m) still would, widened: a CAUTION (brake now)
+    d = decide(replace(braking, s_m=foul + 35.0, accel_mps2=0.0), 20.0, True, [passing], net, cfg)
+    assert d.level == LEVEL_CAUTION and 'a normal stop' in d.status
+
+
 def test_warning_latch_holds_and_releases_with_hysteresis():
     from rcas_collision.decision import Decision, WarningLatch
 
