@@ -197,6 +197,9 @@ class Decision:
     margin_m: float = math.nan
     time_to_collision_s: float = math.inf
     driver_braking: bool = False        # my estimate shows a braking under way (judged on it)
+    # the collision-risk DENM goes out: with every WARNING, and with the CAUTION of a tram
+    # that stands while one comes towards it (the other must stop; I cannot brake more)
+    denm: bool = False
     others: tuple[Decision, ...] = ()   # the same terms for every tram judged this tick (worst first)
 
 
@@ -725,6 +728,14 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # I stand or close up on sight, and it does not come towards me: a queue at a stop
             level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
+        denm = level == LEVEL_WARNING
+        if v == 0.0 and level == LEVEL_WARNING and p.collision_type == TYPE_HEAD_ON:
+            # I stand: no braking of mine changes it, so the tone would tell my driver nothing
+            # to do (333 of a city sweep's 3440 WARNINGs were of this kind). The one coming
+            # towards me has me on its path as a standing tram, and my DENM still goes out
+            # to it; I am shown it.
+            level = LEVEL_CAUTION
+            notes.append(f'standing: tram {p.station_id} comes towards me (my DENM warns it)')
         creeping = v <= FLANK_CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
         if (v == 0.0 or creeping) and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
             # I stand short of where my path fouls the other's (at a merge's signal): a tram
@@ -752,7 +763,7 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
-                        driver_braking=a_now < 0.0, **dict(terms, safety_margin_m=config.safety_margin_m + applied))
+                        driver_braking=a_now < 0.0, denm=denm and o.verified, **dict(terms, safety_margin_m=config.safety_margin_m + applied))
 
     # the highest level decides (an unverified tram's capped one may not hide a real conflict),
     # then the smallest margin; a tram on two candidate paths counts once, at its worst

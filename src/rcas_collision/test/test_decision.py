@@ -250,9 +250,16 @@ def test_standing_behind_a_standing_tram_is_no_warning(depot):
     # ... but not above 15 km/h: close behind at 5 m/s, it is judged
     d = decide(replace(me, speed_mps=5.0), 6.0, True, [replace(leader, speed_mps=4.0)], depot, sight)
     assert d.level == LEVEL_WARNING
-    # standing, but a tram comes towards me: still a conflict (my DENM warns it)
-    d = decide(me, 0.0, True, [replace(other_at(depot, 540.0, heading_offset=180.0, speed=8.0))], depot, cfg)
-    assert d.collision_type == TYPE_HEAD_ON and d.level == LEVEL_WARNING
+    # standing, but a tram comes towards me: still a conflict, my DENM warns it; I cannot
+    # brake more, so I am shown it (a CAUTION), not given the tone. Driving, the tone.
+    oncoming = other_at(depot, 540.0, heading_offset=180.0, speed=8.0)
+    d = decide(me, 0.0, True, [oncoming], depot, cfg)
+    assert d.collision_type == TYPE_HEAD_ON and d.level == LEVEL_CAUTION and d.denm
+    assert 'my DENM warns it' in d.status and d.margin_m < 0.0
+    d = decide(replace(me, speed_mps=2.0), 2.0, True, [oncoming], depot, cfg)
+    assert d.level == LEVEL_WARNING and d.denm
+    # an unverified tram: neither the tone nor a DENM
+    assert not decide(me, 0.0, True, [replace(oncoming, verified=False)], depot, cfg).denm
 
 
 def test_a_driver_already_braking_is_judged_on_that_braking(depot):

@@ -391,8 +391,9 @@ class Traffic:
         m.warned = True
 
     def hold(self, i: int, until_s: float) -> None:
-        """Tram i's WARNING still sounds: its driver, braked or standing, does not move off or
-        pick up speed until then (the warning's onset made him brake: :meth:`warn`)."""
+        """Tram i's WARNING still sounds (or, standing, it is shown a tram coming towards it):
+        its driver, braked or standing, does not move off or pick up speed until then (the
+        warning's onset made him brake: :meth:`warn`)."""
         self.motion[i].hold_until = max(self.motion[i].hold_until, until_s)
 
     def advance(self, dt: float = DT_S) -> None:
