@@ -388,8 +388,8 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                     if its_before == my_before:
                         # it comes from my own track, behind me: it follows me (its decision
                         # judges me ahead of it), it does not merge. Taken for a merge, a
-                        # tram behind me fouled the whole track (a 120 m zone) at every
-                        # switch ahead: a third of a city task's flank WARNINGs.
+                        # tram behind me fouled my whole track (a 120 m zone) at the next
+                        # track boundary: half of a city task's flank WARNINGs.
                         break
                     # the merge: where its path enters the shared track; the conflict zone
                     # starts earlier, where the two tracks come within a tram's clearance

@@ -32,9 +32,6 @@ _GEOD = Geod(ellps='WGS84')
 # track (inside the map) a tram may report itself before it is not on one (misbehaviour).
 MAX_TRAM_SPEED_MPS = 80.0 / 3.6
 OFF_TRACK_M = 50.0
-TRAM_WIDTH_M = 2.5          # below this, centrelines side by side foul each other however drawn
-PARALLEL_WALK_M = 10.0      # ... and that gained less than PARALLEL_GROWTH_M apart over this
-PARALLEL_GROWTH_M = 0.2     # run side by side (a turnout's curve gains metres over 10 m)
 
 
 class TrackMapError(ValueError):
@@ -713,20 +710,11 @@ class TrackMap:
         if cached is not None:
             return cached
         reach = sum(leg.length_m for leg in behind)
-        back, apart = 0.0, []
+        back = 0.0
         while back < max_m and back < reach:
             leg, s = place_on(behind, back + step_m)
             x, y, _ = self.xy_at(leg.track_id, s)
-            d = self.project_on(other_track_id, x, y).distance_m
-            if d >= separation_m:
-                break
-            # Centrelines that have stopped drawing apart, a tram's width or more apart, are
-            # a double track drawn a little narrow, not a merge: trams pass there. (The OSM
-            # export draws Ostrava's double track 2.5-5 m apart; with the 3.5 m rule alone a
-            # crossover fouled 120 m of the other track.)
-            apart.append(d)
-            k = int(round(PARALLEL_WALK_M / step_m))
-            if d >= TRAM_WIDTH_M and len(apart) > k and d - apart[-1 - k] < PARALLEL_GROWTH_M:
+            if self.project_on(other_track_id, x, y).distance_m >= separation_m:
                 break
             back += step_m
         self._fouling[key] = back

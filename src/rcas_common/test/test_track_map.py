@@ -217,23 +217,6 @@ def test_fouling_distance_is_the_geometry_behind_the_merge_walked_once():
     assert net.fouling_distance_m((Leg('parallel', -1, 500.0, 0.0),), 300.0, 'straight') == 0.0
 
 
-
-def test_a_double_track_drawn_narrow_is_not_a_fouling_zone():
-    # b runs 3.0 m beside a (under the 3.5 m clearance, as OSM draws a third of Ostrava's
-    # double track) and crosses over to it by x. A tram coming that way fouls a from where
-    # x leaves b, not along the whole of b: trams pass on double track.
-    north = 3.0 / 111_320.0
-    m = TrackMap.from_geojson(collection(
-        line([[18.0, 49.0], [18.0035, 49.0]], 'a1'), line([[18.0035, 49.0], [18.005, 49.0]], 'a2'),
-        line([[18.0, 49.0 + north], [18.003, 49.0 + north]], 'b'),
-        line([[18.003, 49.0 + north], [18.0035, 49.0]], 'x')))
-    b_len, x_len = m.tracks['b'].length_m, m.tracks['x'].length_m
-    path = (Leg('b', 1, 0.0, b_len), Leg('x', 1, 0.0, x_len), Leg('a2', 1, 0.0, 50.0))
-    foul = m.fouling_distance_m(path, b_len + x_len, 'a1')
-    assert x_len < foul < x_len + 12.0        # x, and the 10 m of b that show it runs beside a
-    assert m.fouling_distance_m(path, b_len + x_len, 'a1', separation_m=2.9) < x_len   # b clear of a
-
-
 # -- maps from real exports (issue 10.8) ----------------------------------------------
 
 _GEOD = Geod(ellps='WGS84')
