@@ -38,7 +38,11 @@ from rcas_common.track_map import MAX_TRAM_SPEED_MPS, Leg, Projection, TrackMap,
 
 LEVEL_NONE, LEVEL_CAUTION, LEVEL_WARNING = 0, 1, 2
 TYPE_NONE, TYPE_REAR_END, TYPE_HEAD_ON, TYPE_FLANK = 0, 1, 2, 3
-FLANK_CREEP_MPS = 1.0   # up to a merge's signal at this speed or less, a driver stops on sight
+# At this speed or less my braking changes a conflict by a metre or two (t_r and d_br: 1.4 m):
+# a merge's signal is stopped at on sight, and a tram coming towards me is the one to stop.
+# (Above the standing speed, too: the estimate's speed noise crosses 2 sigma every few
+# seconds, and each crossing was a WARNING onset to a tram standing still.)
+CREEP_MPS = 1.0
 
 
 class DecisionError(ValueError):
@@ -729,14 +733,15 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
         denm = level == LEVEL_WARNING
-        if v == 0.0 and level == LEVEL_WARNING and p.collision_type == TYPE_HEAD_ON:
-            # I stand: no braking of mine changes it, so the tone would tell my driver nothing
-            # to do (333 of a city sweep's 3440 WARNINGs were of this kind). The one coming
-            # towards me has me on its path as a standing tram, and my DENM still goes out
-            # to it; I am shown it.
+        if v <= CREEP_MPS and level == LEVEL_WARNING and p.collision_type == TYPE_HEAD_ON:
+            # I stand or creep: no braking of mine changes it, so the tone would tell my driver
+            # nothing to do (333 of a city sweep's 3440 WARNINGs went to trams standing
+            # still). The one coming towards me has me on its path as a standing tram, and
+            # my DENM still goes out to it; I am shown it.
             level = LEVEL_CAUTION
-            notes.append(f'standing: tram {p.station_id} comes towards me (my DENM warns it)')
-        creeping = v <= FLANK_CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
+            notes.append(f'{"standing" if v == 0.0 else "creeping"}: tram {p.station_id} comes towards me '
+                         f'(my DENM warns it)')
+        creeping = v <= CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
         if (v == 0.0 or creeping) and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
             # I stand short of where my path fouls the other's (at a merge's signal): a tram
             # passing through cannot reach me and I cannot brake more. Had I overrun into

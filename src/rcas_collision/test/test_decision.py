@@ -256,6 +256,8 @@ def test_standing_behind_a_standing_tram_is_no_warning(depot):
     d = decide(me, 0.0, True, [oncoming], depot, cfg)
     assert d.collision_type == TYPE_HEAD_ON and d.level == LEVEL_CAUTION and d.denm
     assert 'my DENM warns it' in d.status and d.margin_m < 0.0
+    d = decide(replace(me, speed_mps=0.8), 0.3, True, [oncoming], depot, cfg)   # creeping: the same
+    assert d.level == LEVEL_CAUTION and d.denm and 'creeping: tram 2' in d.status
     d = decide(replace(me, speed_mps=2.0), 2.0, True, [oncoming], depot, cfg)
     assert d.level == LEVEL_WARNING and d.denm
     # an unverified tram: neither the tone nor a DENM
