@@ -58,6 +58,7 @@ def _figures(s: Summary) -> list[tuple[str, str]]:
     ax.set_yticks(y, [n for n, _ in rates])
     ax.set_xlabel('per tram-hour (95 % interval)')
     ax.set_xscale('symlog', linthresh=0.01)
+    ax.set_xlim(0.0, max(float(np.nanmax(hi)), 0.01) * 2.0)   # rates are not negative; room for the top bar
     ax.set_title(f'{s.tram_hours:.0f} tram-hours')
     out.append(('Rates', _png(fig)))
     plt.close(fig)
