@@ -201,10 +201,17 @@ class Decision:
     margin_m: float = math.nan
     time_to_collision_s: float = math.inf
     driver_braking: bool = False        # my estimate shows a braking under way (judged on it)
-    # the collision-risk DENM goes out: with every WARNING, and with the CAUTION of a tram
-    # that stands while one comes towards it (the other must stop; I cannot brake more)
+    # as judged: a WARNING of a verified tram, or the CAUTION of my standing or creeping while
+    # one comes towards me (it must stop; I cannot brake more). Read :attr:`sends_denm`,
+    # which covers the latched WARNINGs too.
     denm: bool = False
     others: tuple[Decision, ...] = ()   # the same terms for every tram judged this tick (worst first)
+
+    @property
+    def sends_denm(self) -> bool:
+        """My collision-risk DENM goes out: with every WARNING (latched ones too), and with a
+        standing head-on CAUTION."""
+        return self.level == LEVEL_WARNING or self.denm
 
 
 @dataclass(frozen=True)
@@ -642,9 +649,11 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         here = replace(own, track_id=tid, s_m=s, direction=direction)
         paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
         placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh) if p is not None]
+        if lost_note:
+            continue    # one lost tram that matters is enough to say so; no need to place the rest
         lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
                          and place(o, here, track_map, config, horizon, paths) is not None]
-        if lost_relevant and not lost_note:
+        if lost_relevant:
             ids = ', '.join(str(o.station_id) for o in lost_relevant)
             lost_note = f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s'
     if lost_note and not placed:
@@ -738,11 +747,11 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # nothing to do (333 of a city sweep's 3440 WARNINGs went to trams standing
             # still). The one coming towards me has me on its path as a standing tram, and
             # my DENM still goes out to it; I am shown it.
-            level = LEVEL_CAUTION
+            level = LEVEL_CAUTION     # denm stays
             notes.append(f'{"standing" if v == 0.0 else "creeping"}: tram {p.station_id} comes towards me '
                          f'(my DENM warns it)')
-        creeping = v <= CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
-        if (v == 0.0 or creeping) and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
+        creeps_short = v <= CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
+        if (v == 0.0 or creeps_short) and level > LEVEL_NONE and p.collision_type == TYPE_FLANK and p.gap_m > 0.0:
             # I stand short of where my path fouls the other's (at a merge's signal): a tram
             # passing through cannot reach me and I cannot brake more. Had I overrun into
             # its clearance (gap 0), the passing tram would be warned of me as an obstacle.

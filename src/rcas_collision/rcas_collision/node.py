@@ -301,7 +301,7 @@ class CollisionNode(ros.GuardedNode):
         return msg
 
     def request_denm(self, d: Decision, state: TramState) -> None:
-        warning = d.level == LEVEL_WARNING or d.denm   # standing, shown a head-on: the other is warned
+        warning = d.sends_denm
         if not warning and not self.warning_active:
             return
         req = DenmRequest()

@@ -64,17 +64,25 @@ def _hazards_of(hazards: list, station: int, t0: float, t1: float) -> list[str]:
     return [h.kind for h in hazards if h.tram == station and t0 <= h.t <= t1 and h.kind in HAZARDS]
 
 
+def matched(c: dict[str, Any], with_system: Any) -> tuple[float, bool]:
+    """One conflict of the run without, in the run with the system: the time of its first
+    WARNING (to the tram that ran in, or to either tram of a flank conflict; nan: none)
+    and whether the same two trams collided."""
+    pair = {c['tram'], c['other']}
+    alerted = [w for w in with_system.warnings if c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5
+               and (w.tram == c['tram'] or (c['kind'] == 'flank' and w.tram == c['other']))]
+    collided = any({e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S
+                   for e in with_system.collisions)
+    return (alerted[0].t if alerted else math.nan), collided
+
+
 def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
     """The task's conflicts matched with the run with the system, its alerts classified."""
     hazards = with_system.hazards
     conflicts = []
     for c in without.conflicts:
-        pair = {c['tram'], c['other']}
-        alerted = [w for w in with_system.warnings if c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5
-                   and (w.tram == c['tram'] or (c['kind'] == 'flank' and w.tram == c['other']))]
-        t_w = alerted[0].t if alerted else math.nan
-        collided = any({e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S
-                       for e in with_system.collisions)
+        t_w, collided = matched(c, with_system)
+        alerted = math.isfinite(t_w)
         lead = c['last_moment_s'] - t_w if c['kind'] == 'rear' else math.nan
         causes = (_hazards_of(hazards, c['tram'], c['t'] - spec.hazards.inattentive_s - 10.0, c['t'])
                   + _hazards_of(hazards, c['other'], c['t'] - HAZARD_WINDOW_S, c['t']))

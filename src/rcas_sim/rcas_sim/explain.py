@@ -21,7 +21,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rcas_sim.assess import CONFLICT_WINDOW_S
+from rcas_sim.assess import matched
 from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task
 
 
@@ -63,11 +63,9 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
     c = found[0]
     watch: dict[int, list[WatchRow]] = {tram: []}
     with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 1.0, watch=watch)
-    warned = [w.t for w in with_system.warnings if w.tram == tram and c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5]
-    collided = any({e.tram, e.other} == {c['tram'], c['other']} for e in with_system.collisions)
+    warned_at, collided = matched(c, with_system)     # as the sweep's conflicts.csv has it
     rows = tuple(r for r in watch[tram] if r.t >= c['t'] - window_s)
-    return Explanation(spec, tram, c['other'], c['t'], c['kind'], c['last_moment_s'],
-                       warned[0] if warned else math.nan, collided, rows)
+    return Explanation(spec, tram, c['other'], c['t'], c['kind'], c['last_moment_s'], warned_at, collided, rows)
 
 
 def _f(x: float, digits: int = 1) -> str:

@@ -379,7 +379,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 if d.level == LEVEL_WARNING and level[i] < LEVEL_WARNING:
                     v_w = max(m.v, 0.1)
                     traffic.warn(i, reaction_time_s(rng), v_w * v_w / (2.0 * max(stopping_m(v_w), 0.1)))
-                if d.level == LEVEL_WARNING or d.denm:
+                if d.sends_denm:
                     # nobody moves off while the tone sounds (a driver who did ran into a tram
                     # standing in a merge's fouling zone, warned of it for 11 s), nor while
                     # shown, standing, a tram that comes towards him
