@@ -70,13 +70,16 @@ def main() -> int:
     parser.add_argument('--length', type=float, default=3000.0)
     parser.add_argument('--quick', action='store_true', help='fewer conditions')
     parser.add_argument('--only', default='', help='only the conditions whose name contains this')
+    parser.add_argument('--running-side', default='', choices=('', 'right', 'left'),
+                        help="the estimator's running_side (route 11 is driven right-hand, as Ostrava runs)")
     ns = parser.parse_args()
     loaded = ostrava_route()
     if loaded is None:
         return 1
     flat, full = loaded
     graded: dict[float, TrackMap] = {}
-    print(f'{ns.runs} runs per condition on DPO route 11 (Ostrava, OSM), multiple hypotheses')
+    print(f'{ns.runs} runs per condition on DPO route 11 (Ostrava, OSM), multiple hypotheses'
+          + (f', running side {ns.running_side}' if ns.running_side else ''))
     print('| condition | wrong branch | believed wrong | p < 0.9 on the right path | re-acquire median / max [s] '
           '| max abs v error [m/s] | down-grade v RMS [m/s] | update median [us] | off the path at p >= 0.99 |')
     print('|---|---|---|---|---|---|---|---|---|')
@@ -97,7 +100,7 @@ def main() -> int:
                     graded[spec.grade] = route_heights(flat, full, spec.grade)
                 track_map = graded[spec.grade]
             run = simulate_network_run(track_map, full, spec)
-            sc = score_run(track_map, run, 'multi_hypothesis', network=network)
+            sc = score_run(track_map, run, 'multi_hypothesis', network=network, running_side=ns.running_side)
             passages += sc.passages
             wrong += sc.wrong_branch
             believed += sc.believed_wrong

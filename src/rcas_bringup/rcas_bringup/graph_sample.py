@@ -76,12 +76,13 @@ def on_air(data: bytes, t_unix: float) -> bytes:
 
 
 def replay_tram(map_file: str, station_id: int, rows: list[TraceRow], alerts_dir: Path,
-                namespace: str = '/tram_1') -> Comparison:
+                namespace: str = '/tram_1', running_side: str = '') -> Comparison:
     """One tram's traced ticks through its node graph; the decisions compared tick by tick."""
     t_wall = time.perf_counter()
     tid, direction = rows[0].started or ('', 1)
     overrides = merge_overrides(DEPLOYED, {
-        'estimator': [f'track_id:={tid}', f'driving_direction:={direction}', f'station_id:={station_id}'],
+        'estimator': [f'track_id:={tid}', f'driving_direction:={direction}', f'station_id:={station_id}']
+        + ([f'running_side:={running_side}'] if running_side else []),
         'v2x_bridge': [f'station_id:={station_id}'],
         'driver_alert': [f'output_dir:={alerts_dir}']})
     for node in MAP_NODES:
@@ -146,7 +147,7 @@ def run_sample(track_map: TrackMap, map_file: str, lines: list[Line], spec: Task
     t0 = time.perf_counter()
     run_task(track_map, lines, spec, system=True, given=without.applied, trace=traces)
     chain_s = time.perf_counter() - t0
-    return [replay_tram(map_file, sid, traces[sid], alerts_dir / str(sid))
+    return [replay_tram(map_file, sid, traces[sid], alerts_dir / str(sid), running_side=spec.running_side)
             for sid in choose(traces, n_trams)], chain_s
 
 

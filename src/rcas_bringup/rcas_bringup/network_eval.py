@@ -41,8 +41,9 @@ class Score:
 
 
 def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0,
-              network: NetworkConfig | None = None) -> Score:
-    est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m), rule, network)
+              network: NetworkConfig | None = None, running_side: str = '') -> Score:
+    est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m,
+                                                    running_side=running_side), rule, network)
     events = sorted([(t, 0, (lat, lon)) for t, lat, lon in run.gnss]
                     + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu],
                     key=lambda e: (e[0], e[1]))

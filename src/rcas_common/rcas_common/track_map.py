@@ -32,6 +32,7 @@ _GEOD = Geod(ellps='WGS84')
 # track (inside the map) a tram may report itself before it is not on one (misbehaviour).
 MAX_TRAM_SPEED_MPS = 80.0 / 3.6
 OFF_TRACK_M = 50.0
+RUNNING_SIDES = ('right', 'left')   # on which side of a double-track street trams run
 
 
 class TrackMapError(ValueError):
@@ -352,6 +353,7 @@ class TrackMap:
         self._fouling: dict[tuple, float] = {}
         self._corridors: dict[tuple[float, float], Corridor] = {}
         self._located: dict[tuple[float, float, float], tuple[Projection, ...]] = {}
+        self._running: dict[str, dict[str, int]] = {}
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
         self.join_tolerance_m = join_tolerance_m
@@ -647,6 +649,41 @@ class TrackMap:
                 s0 = 0.0 if d > 0 else nt.length_m
                 s1 = s0 + d * min(left, nt.length_m)
                 stack.append((path + [Leg(tid, d, s0, s1)], left - abs(s1 - s0)))
+        return out
+
+    def running_directions(self, side: str = 'right', within_m: tuple[float, float] = (2.0, 7.0),
+                           step_m: float = 20.0) -> dict[str, int]:
+        """The direction trams drive each track of a double-track street in, when the network
+        runs on ``side`` ('right': the parallel track is on the driver's left). Tracks with no
+        parallel track beside them for most of their length (single track, terminal loops,
+        junction pieces) are not in the result: either direction. Computed once per side."""
+        if side not in RUNNING_SIDES:
+            raise TrackMapError(f'running side must be one of {RUNNING_SIDES}, got {side!r}')
+        hit = self._running.get(side)
+        if hit is not None:
+            return hit
+        out: dict[str, int] = {}
+        for tid, track in self.tracks.items():
+            votes = 0
+            samples = 0
+            for s in np.arange(step_m / 2.0, track.length_m, step_m):
+                x, y, _ = self.xy_at(tid, float(s))
+                ux, uy = self.tangent_at(tid, float(s))
+                samples += 1
+                side_of = 0
+                for proj in self.nearby(x, y, within_m[1]):
+                    if proj.track_id == tid or proj.distance_m < within_m[0]:
+                        continue
+                    if abs(proj.ux * ux + proj.uy * uy) < 0.95:
+                        continue   # not parallel (a crossing or a switch's diverging leg)
+                    px, py, _ = self.xy_at(proj.track_id, proj.s_m)
+                    side_of = 1 if ux * (py - y) - uy * (px - x) > 0.0 else -1   # +1: it is on the left
+                    break
+                votes += side_of
+            if samples and abs(votes) > 0.5 * samples:
+                left = 1 if votes > 0 else -1     # +1: the parallel track is left of increasing s
+                out[tid] = left if side == 'right' else -left
+        self._running[side] = out
         return out
 
     def xy_at(self, track_id: str, s_m: float) -> tuple[float, float, int]:

@@ -366,3 +366,16 @@ def test_point_grid_answers_as_a_search_over_every_point():
     assert set(grid_pairs := PointGrid(few, 30.0).pairs_within(30.0)) == brute and len(grid_pairs) == len(brute) > 50
     with pytest.raises(TrackMapError):
         PointGrid(np.zeros((0, 2)))
+
+
+def test_running_directions_of_a_double_track_pair():
+    # 'approach' and 'parallel' run side by side 4 m apart, 'parallel' on approach's right
+    net = TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+    right = net.running_directions('right')
+    assert right['approach'] == -1 and right['parallel'] == 1     # the other track on the driver's left
+    assert right['straight'] == -1       # the switch's straight leg goes on beside 'parallel'
+    assert 'diverging' not in right      # it leaves the pair: driven either way
+    left = net.running_directions('left')
+    assert {k: -v for k, v in left.items()} == right
+    with pytest.raises(TrackMapError, match='running side'):
+        net.running_directions('middle')

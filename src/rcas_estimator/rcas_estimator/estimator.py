@@ -109,6 +109,11 @@ class EstimatorConfig:
             map's own error and the antenna's place are never better).
         imu_gravity_compensated: True when the IMU driver already removed
             gravity from linear_acceleration (REP 145: it includes it).
+        running_side: 'right' or 'left' when trams run on that side of a double-track
+            street, so each of its two tracks is driven one way (the map's
+            ``running_directions``); '' when nothing is known. Between two parallel
+            tracks 3.5-4 m apart a receiver whose error leans one way for a minute
+            cannot tell them apart; this knowledge can.
     """
 
     filter: FilterConfig = field(default_factory=FilterConfig)
@@ -126,10 +131,13 @@ class EstimatorConfig:
     max_dead_reckoning_s: float = 120.0
     min_fix_std_m: float = 0.02
     imu_gravity_compensated: bool = False
+    running_side: str = ''
 
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise EstimatorError(f'direction must be +1 or -1, got {self.direction}')
+        if self.running_side not in ('', 'right', 'left'):
+            raise EstimatorError(f"running_side must be 'right', 'left' or '', got {self.running_side!r}")
         require(self, ('max_offtrack_m', 'max_position_std_m', 'max_speed_std_mps', 'gnss_timeout_s', 'max_speed_mps',
                        'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
@@ -152,7 +160,8 @@ def config_from_params(p: Mapping[str, Any]) -> EstimatorConfig:
         max_tram_accel_mps2=p.get('max_tram_accel_mps2', d.max_tram_accel_mps2),
         max_dead_reckoning_s=p.get('max_dead_reckoning_s', d.max_dead_reckoning_s),
         min_fix_std_m=p.get('min_fix_std_m', d.min_fix_std_m),
-        imu_gravity_compensated=p.get('imu_gravity_compensated', d.imu_gravity_compensated))
+        imu_gravity_compensated=p.get('imu_gravity_compensated', d.imu_gravity_compensated),
+        running_side=p.get('running_side', d.running_side))
 
 
 class Place(NamedTuple):

@@ -29,6 +29,13 @@ nothing about which leg is right; an offset that changes as the legs diverge
 does. A fix reports its own covariance (RTK: centimetres), so good fixes
 decide a branch within metres and poor ones do not decide it at all.
 
+Where the network's running side is known (``running_side``: trams keep right, say),
+each track of a double-track street is driven one way. Two such tracks lie 3.5-4 m
+apart, and a receiver whose error leans one way for a minute fits the other as well as
+its own; so a hypothesis driving a track against its way loses weight per metre driven
+(``wrong_way_log_odds_per_m``), and one is born on the parallel track when the best one
+does so. Fixes that can tell the tracks apart still decide: wrong-line working is seen.
+
 Without GNSS the filter dead-reckons on the tachograph and IMU, its covariance
 growing until the estimate is no longer valid; after ``max_dead_reckoning_s``
 without a position fix it is dropped. Fixes that fit no hypothesis for
@@ -124,6 +131,10 @@ class NetworkConfig:
     birth_radius_m: float = 10.0     # ... that close to the best estimate
     birth_share: float = 1e-3        # the prior share a new-born hypothesis starts with
     birth_offset_m: float = 1.5      # ... when the fixes have drifted this far to one side
+    # With a running side (EstimatorConfig.running_side): a hypothesis driving a track of a
+    # double-track street against the way it is run loses this much log-weight per metre:
+    # 10 times less likely per 30 m than one on the parallel track driving it the right way.
+    wrong_way_log_odds_per_m: float = math.log(10.0) / 30.0
 
     def __post_init__(self) -> None:
         if self.branch_rule not in BRANCH_RULES:
@@ -150,6 +161,8 @@ class NetworkEstimator(TrackEstimator):
         self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})  # shown from 0
         self._unfit: list[tuple[float, Fix]] = []       # fixes no hypothesis took, in a row
         self._speeds: list[tuple[float, float]] = []    # recent tachograph readings (t, v)
+        # the way each track of a double-track street is driven (none: no running side given)
+        self._one_way = track_map.running_directions(config.running_side) if config.running_side else {}
 
     # -- inputs ------------------------------------------------------------------
 
@@ -188,7 +201,11 @@ class NetworkEstimator(TrackEstimator):
             return 1
         tau_b, var_b = self.net.gnss_tau_s, self._bias_var()
         for h in self.hyps:
+            d0 = h.state.s
             h.state = kalman.predict_biased(h.state, t, cfg, tau_b, var_b)
+            if self._one_way and self._wrong_way(h):
+                # evidence per metre driven, not per fix: standing still says nothing
+                h.log_w -= self.net.wrong_way_log_odds_per_m * abs(h.state.s - d0)
         self._extend_paths()
         if SPEED in values:
             self._scalar_update(t, kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
@@ -213,8 +230,8 @@ class NetworkEstimator(TrackEstimator):
         """Spawn a hypothesis on every nearby track no hypothesis is on (a parallel track
         the start got wrong, say): without it one early mistake would be kept for good."""
         top = max(self.hyps, key=lambda h: h.log_w)
-        if abs(top.lateral_ema) < self.net.birth_offset_m:
-            return  # the fixes centre on our track: no reason to look for another
+        if abs(top.lateral_ema) < self.net.birth_offset_m and not (self._one_way and self._wrong_way(top)):
+            return  # the fixes centre on our track, driven the way it is run: no reason to look for another
         tid, s, direction = top.place(top.state.s)
         x, y, i = self.map.xy_at(tid, s)
         heading = self.map.tracks[tid].heading[i] + (0.0 if direction > 0 else 180.0)
@@ -246,6 +263,12 @@ class NetworkEstimator(TrackEstimator):
             self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
                                         top.log_w + math.log(self.net.birth_share)))
             self.counters['hypotheses spawned'] += 1
+
+    def _wrong_way(self, h: Hypothesis) -> bool:
+        """Whether h drives a one-way track of a double-track street against its way."""
+        tid, _, direction = h.place(h.state.s)
+        way = self._one_way.get(tid)
+        return way is not None and way != direction
 
     def _initialise(self, t: float, fix: Fix, recent: list[tuple[float, Fix]] = ()) -> None:
         """Hypotheses on every track near the fix, in each direction the motion allows.

@@ -85,10 +85,15 @@ class EstimatorNode(ros.GuardedNode):
             'imu_gravity_compensated': (False, ros.plain_param(
                 'True when the IMU driver removed gravity from linear_acceleration (REP 145: it is included; '
                 'then it is removed with the IMU orientation where given, else with the map grade)')),
+            'running_side': ('', ros.plain_param(
+                "'right' or 'left': the side trams run on in double-track streets, so each of the two "
+                "tracks is driven one way and a hypothesis driving one against it loses weight; '': unknown")),
         }
         out = ros.declare_parameters(self, d)
         if out['driving_direction'] == 0:
             raise ros.ConfigError('driving_direction must be +1 or -1')
+        if out['running_side'] not in ('', 'right', 'left'):
+            raise ros.ConfigError(f"running_side must be 'right', 'left' or '', got {out['running_side']!r}")
         if out['branch_rule'] not in ('single_track',) + BRANCH_RULES:
             raise ros.ConfigError(f"branch_rule must be one of {('single_track',) + BRANCH_RULES}, "
                              f"got {out['branch_rule']!r}")

@@ -316,3 +316,58 @@ def test_refused_fixes_are_said_not_hidden_as_no_fix_yet(depot, rule):
     assert 'off' in reason and 'nearest track' in reason
     nearest = float(reason.split('nearest track ')[1].split(' m')[0])
     assert 250.0 < nearest < 310.0
+
+
+def drive_parallel(net, track, direction, seed, running_side, std_m, tau_s, white_m, seconds):
+    """Drive ``track`` of the double-track pair at 8 m/s with a receiver whose error is
+    Gauss-Markov (``std_m`` per axis over ``tau_s``) plus white; per tick: on the track?"""
+    rng = np.random.default_rng(seed)
+    est = NetworkEstimator(net, EstimatorConfig(track_id=track, direction=direction, running_side=running_side))
+    length = net.tracks[track].length_m
+    bias, phi = rng.normal(0.0, std_m, 2), math.exp(-0.1 / tau_s)
+    var = std_m ** 2 + white_m ** 2
+    on = []
+    for k in range(int(seconds * 10)):
+        t = k * 0.1
+        s = 20.0 + 8.0 * t if direction > 0 else length - 20.0 - 8.0 * t
+        x, y, _ = net.xy_at(track, s)
+        bias = phi * bias + math.sqrt(1.0 - phi * phi) * rng.normal(0.0, std_m, 2)
+        e = bias + rng.normal(0.0, white_m, 2)
+        est.add_gnss(t, *net.to_latlon(x + e[0], y + e[1]), covariance=(var, 0.0, var))
+        if k % 5 == 0:
+            est.add_speed(t, 8.0 + rng.normal(0.0, 0.2))
+        est.add_accel(t, rng.normal(0.0, 0.1))
+        est.process(t)
+        got = est.estimate(t)
+        on.append(got is not None and got.track_id == track)
+    return on
+
+
+def test_running_side_keeps_a_leaning_receiver_on_its_track(net):
+    # 'parallel' and 'approach' are a double-track pair 4 m apart; right-hand running drives
+    # 'parallel' towards +s. A city receiver (2 m over 30 s) that leans towards 'approach'
+    # for a while put the estimate there; knowing the running side, much less and not for good.
+    assert net.running_directions('right')['parallel'] == 1
+    off = {}
+    for side in ('', 'right'):
+        runs = [drive_parallel(net, 'parallel', 1, seed, side, 2.0, 30.0, 0.5, 50.0) for seed in range(20)]
+        off[side] = float(np.mean([1.0 - np.mean(r[50:]) for r in runs]))
+        ended_off = sum(1 for r in runs if not all(r[-50:]))
+        if side:
+            assert ended_off == 0           # every run back on its own track for the last 5 s
+        else:
+            assert ended_off >= 3
+    assert off[''] > 0.15 and off['right'] < 0.5 * off['']     # measured: 0.19 and 0.07
+
+
+def test_running_side_yields_to_fixes_that_can_tell(net):
+    # against the running direction (wrong-line working), with fixes good enough to tell
+    # 4 m apart tracks: the fixes decide, the prior does not move it to the parallel track
+    for seed in range(5):
+        on = drive_parallel(net, 'approach', 1, seed, 'right', 0.5, 30.0, 0.5, 25.0)
+        assert all(on[30:]), seed
+
+
+def test_running_side_is_checked():
+    with pytest.raises(Exception, match='running_side'):
+        EstimatorConfig(running_side='middle')

@@ -125,34 +125,6 @@ def route_path(track_map: TrackMap, ref: str, exclude: frozenset[str] = frozense
     return Route(tuple(legs), tuple(starts))
 
 
-def right_hand_directions(track_map: TrackMap, within_m: tuple[float, float] = (2.0, 7.0),
-                          step_m: float = 20.0) -> dict[str, int]:
-    """The direction trams drive each track of a double-track street in (right-hand running):
-    the one with the parallel track on its left. Tracks with no parallel track beside them
-    for most of their length (single track, terminal loops) are not in the result."""
-    out: dict[str, int] = {}
-    for tid, track in track_map.tracks.items():
-        votes = 0
-        samples = 0
-        for s in np.arange(step_m / 2.0, track.length_m, step_m):
-            x, y, i = track_map.xy_at(tid, float(s))
-            ux, uy = track_map.tangent_at(tid, float(s))
-            samples += 1
-            side = 0
-            for proj in track_map.nearby(x, y, within_m[1]):
-                if proj.track_id == tid or proj.distance_m < within_m[0]:
-                    continue
-                if abs(proj.ux * ux + proj.uy * uy) < 0.95:
-                    continue   # not parallel (a crossing or a switch's diverging leg)
-                px, py, _ = track_map.xy_at(proj.track_id, proj.s_m)
-                side = 1 if ux * (py - y) - uy * (px - x) > 0.0 else -1
-                break
-            votes += side
-        if samples and abs(votes) > 0.5 * samples:
-            out[tid] = 1 if votes > 0 else -1
-    return out
-
-
 @dataclass(frozen=True)
 class Stop:
     track_id: str
@@ -235,7 +207,7 @@ def city_lines(track_map: TrackMap, seed: int = 1, refs: tuple[str, ...] | None 
     rng = np.random.default_rng(seed)
     placed: dict[str, list[Stop]] = {}
     lines = []
-    directions = right_hand_directions(track_map)
+    directions = track_map.running_directions('right')
     for ref in names:
         route = route_path(track_map, ref, directions=directions)
         cyclic = _is_cycle(track_map, route)

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -85,6 +85,7 @@ class TaskSpec:
     hazards: Hazards = Hazards()
     faults: Faults = Faults()
     refs: tuple[str, ...] = ()      # lines to run (empty: all)
+    running_side: str = 'right'     # Ostrava's trams run on the right: the estimators' running_side
 
 
 @dataclass
@@ -144,6 +145,10 @@ class WatchRow:
     reaction_m: float
     safety_m: float                # d_s plus the uncertainty widening applied
     status: str
+    ahead_track: str = ''          # the tram ahead: its true track, its own estimate's,
+    ahead_est_track: str = ''      # and the track nearest its last CAM's position
+    cam_track: str = ''
+    cam_offset_m: float = math.nan  # that CAM position's distance from the track I am on
 
 
 @dataclass
@@ -168,11 +173,34 @@ class TaskResult:
     cpu_s: float = 0.0
 
 
-def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chain: TramChain, d) -> WatchRow:
+_DEPLOYED: dict[tuple[int, str], tuple[ChainConfig, ChainConfig]] = {}
+
+
+def _deployed(config: ChainConfig, running_side: str) -> ChainConfig:
+    """The tram's configuration on this network (its running side), one object per pair:
+    the braking predictions are remembered per configuration object."""
+    if config.estimator.running_side == running_side:
+        return config
+    key = (id(config), running_side)
+    if key not in _DEPLOYED:    # the given one is kept too, so its id is not reused
+        _DEPLOYED[key] = (config, replace(config, estimator=replace(config.estimator, running_side=running_side)))
+    return _DEPLOYED[key][1]
+
+
+def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chains: dict[int, TramChain],
+               d) -> WatchRow:
+    chain = chains[i]
     gap, j, _ = traffic.ahead(i)
     ahead = sid[j] if j >= 0 else 0
     cam = chain.others.get(ahead)
     nan = math.nan
+    its_est = chains[j].estimator.estimate(t) if j in chains else None
+    cam_track, cam_offset = '', nan
+    if cam is not None:
+        tmap = traffic.map
+        x, y = tmap.to_xy(cam.latitude_deg, cam.longitude_deg)
+        cam_track = tmap.project_xy(x, y).track_id
+        cam_offset = tmap.project_xy(x, y, (traffic.place(i)[0],)).distance_m
     return WatchRow(
         t, m.v, m.a, gap, ahead, t < m.distracted_until and not m.warned,
         est.track_id if est is not None else '', est.s_m if est is not None else nan,
@@ -181,7 +209,8 @@ def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chain
         math.sqrt(max(est.covariance[0], 0.0)) if est is not None else nan,
         t - cam.t if cam is not None else nan, cam.speed_mps if cam is not None else nan,
         d.level, d.judged, d.gap_m, d.margin_m, d.braking_distance_m, d.reaction_distance_m,
-        d.safety_margin_m, d.status)
+        d.safety_margin_m, d.status, traffic.place(j)[0] if j >= 0 else '',
+        its_est.track_id if its_est is not None else '', cam_track, cam_offset)
 
 
 def _poisson_times(rng: np.random.Generator, rate_per_h: float, t0: float, t1: float) -> list[float]:
@@ -258,7 +287,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     schedule = _Schedule.draw(len(plans), spec)
     rng = np.random.default_rng([spec.seed, 2])
     out = TaskResult(asdict(spec))
-    config = config or ChainConfig.from_file()
+    config = _deployed(config or ChainConfig.from_file(), spec.running_side)
 
     def stopping_m(v: float) -> float:
         """The braking model's stopping distance at v (the decision's d_br)."""
@@ -366,7 +395,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         tuple(heard.get(i, ())), d.level, d.judged, d.collision_type, d.other_station_id,
                         d.status, started))
                 if watch is not None and sid[i] in watch:
-                    watch[sid[i]].append(_watch_row(t, m, traffic, i, sid, est, chains[i], d))
+                    watch[sid[i]].append(_watch_row(t, m, traffic, i, sid, est, chains, d))
                 node = junction_of(x, y)
                 if scored:
                     out.decisions += 1
@@ -390,11 +419,13 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                     # estimate's track, the other's (its CAM's) track against where they are
                     o = index_of.get(d.other_station_id, -1)
                     o_est = chains[o].estimator.estimate(t) if o in chains else None
+                    o_tid = traffic.place(o)[0] if o >= 0 else ''
                     extra = dict(type=d.collision_type, judged_other=d.other_station_id,
                                  judged_gap_m=d.gap_m, speed_mps=m.v,
                                  my_track_ok=est is not None and est.track_id == tid,
-                                 other_track_ok=(o_est is not None and o >= 0
-                                                 and o_est.track_id == traffic.place(o)[0]))
+                                 other_track_ok=(o_est is not None and o >= 0 and o_est.track_id == o_tid),
+                                 my_track=tid, my_est_track=est.track_id if est is not None else '',
+                                 other_track=o_tid, other_est_track=o_est.track_id if o_est is not None else '')
                     (out.warnings if d.level == LEVEL_WARNING else out.cautions).append(Event(
                         t, sid[i], 'warning' if d.level == LEVEL_WARNING else 'caution',
                         sid[j] if j >= 0 else 0, gap, d.status, node, extra))
