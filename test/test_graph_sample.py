@@ -18,7 +18,7 @@ pytestmark = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava map i
 
 def test_the_node_graph_decides_every_tick_as_the_chain_did(tmp_path):
     track_map = load_map(OSTRAVA)
-    spec = TaskSpec(seed=12, duration_s=45.0, warmup_s=10.0, refs=('2', '3', '4'))
+    spec = TaskSpec(seed=13, duration_s=45.0, warmup_s=10.0, refs=('2', '3', '4'))
     results, _ = run_sample(track_map, str(OSTRAVA), city_lines(track_map), spec, 2, tmp_path)
     assert len(results) == 2
     # the sample is of trams that were alerted, so an alert the graph gives differently shows

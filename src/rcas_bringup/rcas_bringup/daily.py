@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +59,7 @@ class Scene:
     trams: tuple[Tram, ...]          # mine first
     duration_s: float
     note: str = ''
+    running_side: str = ''           # the network's (the estimator's running_side)
 
 
 class Fleet(Traffic):
@@ -134,6 +135,8 @@ def run_scene(track_map: TrackMap, scene: Scene, *, seed: int = 7, bag: Path | N
     extra: dict[str, list[str]] = {}
     tid0, _, dir0 = scene.trams[0].route.place(scene.trams[0].start_d)
     extra['estimator'] = [f'track_id:={tid0}', f'driving_direction:={dir0}']
+    if scene.running_side:
+        extra['estimator'].append(f'running_side:={scene.running_side}')
     if scene.map_file:
         for node in MAP_NODES:
             extra.setdefault(node, []).append(f'map_file:={scene.map_file}')
@@ -348,7 +351,7 @@ def ostrava_scenes(track_map: TrackMap, map_file: str, seed: int = 7, ref: str =
             Tram(1061, merged, 0.0, 0.0, (), _driver(rng, 40.0), 0.1)), 120.0,
             f'a tram from {tid} merges in ahead of me onto {leg.track_id}'))
         break
-    return scenes
+    return [replace(sc, running_side='right') for sc in scenes]   # Ostrava's trams keep right
 
 
 def suite(seed: int = 7) -> list[Scene]:

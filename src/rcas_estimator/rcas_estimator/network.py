@@ -135,6 +135,7 @@ class NetworkConfig:
     # double-track street against the way it is run loses this much log-weight per metre:
     # 10 times less likely per 30 m than one on the parallel track driving it the right way.
     wrong_way_log_odds_per_m: float = math.log(10.0) / 30.0
+    wrong_way_birth_log_odds: float = math.log(100.0)   # ... and one born so starts 100 times less likely
 
     def __post_init__(self) -> None:
         if self.branch_rule not in BRANCH_RULES:
@@ -260,8 +261,13 @@ class NetworkEstimator(TrackEstimator):
             # and win on that alone.
             P = top.state.P.copy()
             P[kalman.S, kalman.S] += BIRTH_VAR_S_M2
+            # born driving a one-way track against its way: that much less likely from the
+            # start (a tram standing at a stop gains no per-metre evidence, and a city start
+            # is often a standing one)
+            against = self._one_way.get(proj.track_id, d_dir) != d_dir
             self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
-                                        top.log_w + math.log(self.net.birth_share)))
+                                        top.log_w + math.log(self.net.birth_share)
+                                        - (self.net.wrong_way_birth_log_odds if against else 0.0)))
             self.counters['hypotheses spawned'] += 1
 
     def _wrong_way(self, h: Hypothesis) -> bool:

@@ -346,7 +346,7 @@ def drive_parallel(net, track, direction, seed, running_side, std_m, tau_s, whit
 def test_running_side_keeps_a_leaning_receiver_on_its_track(net):
     # 'parallel' and 'approach' are a double-track pair 4 m apart; right-hand running drives
     # 'parallel' towards +s. A city receiver (2 m over 30 s) that leans towards 'approach'
-    # for a while put the estimate there; knowing the running side, much less and not for good.
+    # for a while put the estimate there; knowing the running side, hardly ever.
     assert net.running_directions('right')['parallel'] == 1
     off = {}
     for side in ('', 'right'):
@@ -357,7 +357,7 @@ def test_running_side_keeps_a_leaning_receiver_on_its_track(net):
             assert ended_off == 0           # every run back on its own track for the last 5 s
         else:
             assert ended_off >= 3
-    assert off[''] > 0.15 and off['right'] < 0.5 * off['']     # measured: 0.19 and 0.07
+    assert off[''] > 0.15 and off['right'] < 0.02     # measured: 0.19 and 0.00
 
 
 def test_running_side_yields_to_fixes_that_can_tell(net):
