@@ -35,7 +35,7 @@ import numpy as np
 
 from rcas_bringup.network_eval import score_run
 from rcas_bringup.network_scenario import NetworkRunSpec, ostrava_route, route_heights, simulate_network_run
-from rcas_common.track_map import TrackMap
+from rcas_common.track_map import RUNNING_SIDES, TrackMap
 from rcas_estimator.network import NetworkConfig
 
 CLEAN = dict(multipath_m=(), slip_mps=0.0)
@@ -70,7 +70,7 @@ def main() -> int:
     parser.add_argument('--length', type=float, default=3000.0)
     parser.add_argument('--quick', action='store_true', help='fewer conditions')
     parser.add_argument('--only', default='', help='only the conditions whose name contains this')
-    parser.add_argument('--running-side', default='', choices=('', 'right', 'left'),
+    parser.add_argument('--running-side', default='', choices=('',) + RUNNING_SIDES,
                         help="the estimator's running_side (route 11 is driven right-hand, as Ostrava runs)")
     ns = parser.parse_args()
     loaded = ostrava_route()

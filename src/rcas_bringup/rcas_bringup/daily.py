@@ -34,6 +34,7 @@ from rcas_bringup.closed_loop import DEPLOYED, T0, graph_loop
 from rcas_bringup.tram import MAP_NODES, merge_overrides
 from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
 from rcas_common import ros
+from rcas_common.paths import OSTRAVA_RUNNING_SIDE
 from rcas_common.track_map import Leg, TrackMap, default_map_path, load_map
 from rcas_sim.lines import Route, route_path
 from rcas_sim.readings import TramSensors
@@ -351,7 +352,7 @@ def ostrava_scenes(track_map: TrackMap, map_file: str, seed: int = 7, ref: str =
             Tram(1061, merged, 0.0, 0.0, (), _driver(rng, 40.0), 0.1)), 120.0,
             f'a tram from {tid} merges in ahead of me onto {leg.track_id}'))
         break
-    return [replace(sc, running_side='right') for sc in scenes]   # Ostrava's trams keep right
+    return [replace(sc, running_side=OSTRAVA_RUNNING_SIDE) for sc in scenes]
 
 
 def suite(seed: int = 7) -> list[Scene]:

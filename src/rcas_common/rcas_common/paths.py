@@ -32,6 +32,9 @@ def shared_data_dir() -> Path:
     return Path.cwd().resolve().parent / 'shared' / 'data'
 
 
+OSTRAVA_RUNNING_SIDE = 'right'   # Ostrava's trams keep right on double-track streets
+
+
 def ostrava_map_path() -> Path:
     """The Ostrava tram network from OpenStreetMap (ODbL), if it is there."""
     return shared_data_dir() / 'osm-ostrava-tram' / 'cz-ostrava-tram.geojson'

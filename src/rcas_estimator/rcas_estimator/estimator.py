@@ -18,7 +18,7 @@ import numpy as np
 
 from rcas_common.checks import require
 
-from rcas_common.track_map import TrackMap
+from rcas_common.track_map import RUNNING_SIDES, TrackMap
 from rcas_estimator import kalman
 from rcas_estimator.kalman import FilterConfig, FilterState, Measurement
 
@@ -67,6 +67,11 @@ def log_normal_cdf(z: float) -> float:
 
 class EstimatorError(ValueError):
     """Invalid estimator configuration."""
+
+
+def running_side_message(side: str) -> str:
+    """Why ``side`` is not a running side (the config's check and the node's refusal)."""
+    return f"running_side must be one of {RUNNING_SIDES} or '' (unknown), got {side!r}"
 
 
 def unknown_track_message(track_map: TrackMap, track_id: str, shown: int = 20) -> str:
@@ -136,8 +141,8 @@ class EstimatorConfig:
     def __post_init__(self) -> None:
         if self.direction not in (1, -1):
             raise EstimatorError(f'direction must be +1 or -1, got {self.direction}')
-        if self.running_side not in ('', 'right', 'left'):
-            raise EstimatorError(f"running_side must be 'right', 'left' or '', got {self.running_side!r}")
+        if self.running_side and self.running_side not in RUNNING_SIDES:
+            raise EstimatorError(running_side_message(self.running_side))
         require(self, ('max_offtrack_m', 'max_position_std_m', 'max_speed_std_mps', 'gnss_timeout_s', 'max_speed_mps',
                        'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)

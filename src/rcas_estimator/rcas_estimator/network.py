@@ -264,17 +264,20 @@ class NetworkEstimator(TrackEstimator):
             # born driving a one-way track against its way: that much less likely from the
             # start (a tram standing at a stop gains no per-metre evidence, and a city start
             # is often a standing one)
-            against = self._one_way.get(proj.track_id, d_dir) != d_dir
+            against = self._against(proj.track_id, d_dir)
             self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
                                         top.log_w + math.log(self.net.birth_share)
                                         - (self.net.wrong_way_birth_log_odds if against else 0.0)))
             self.counters['hypotheses spawned'] += 1
 
+    def _against(self, track_id: str, direction: int) -> bool:
+        """Whether driving track_id in direction is against the way that track is run."""
+        return self._one_way.get(track_id, direction) != direction
+
     def _wrong_way(self, h: Hypothesis) -> bool:
         """Whether h drives a one-way track of a double-track street against its way."""
         tid, _, direction = h.place(h.state.s)
-        way = self._one_way.get(tid)
-        return way is not None and way != direction
+        return self._against(tid, direction)
 
     def _initialise(self, t: float, fix: Fix, recent: list[tuple[float, Fix]] = ()) -> None:
         """Hypotheses on every track near the fix, in each direction the motion allows.

@@ -18,8 +18,8 @@ from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import Imu, NavSatFix, NavSatStatus
 
 from rcas_common import ros
-from rcas_common.track_map import default_map_path, load_map
-from rcas_estimator.estimator import Estimate, config_from_params
+from rcas_common.track_map import RUNNING_SIDES, default_map_path, load_map
+from rcas_estimator.estimator import Estimate, config_from_params, running_side_message
 from rcas_estimator.network import BRANCH_RULES, make_estimator
 from rcas_msgs.msg import TrackPlace, TramState
 
@@ -92,8 +92,8 @@ class EstimatorNode(ros.GuardedNode):
         out = ros.declare_parameters(self, d)
         if out['driving_direction'] == 0:
             raise ros.ConfigError('driving_direction must be +1 or -1')
-        if out['running_side'] not in ('', 'right', 'left'):
-            raise ros.ConfigError(f"running_side must be 'right', 'left' or '', got {out['running_side']!r}")
+        if out['running_side'] and out['running_side'] not in RUNNING_SIDES:
+            raise ros.ConfigError(running_side_message(out['running_side']))
         if out['branch_rule'] not in ('single_track',) + BRANCH_RULES:
             raise ros.ConfigError(f"branch_rule must be one of {('single_track',) + BRANCH_RULES}, "
                              f"got {out['branch_rule']!r}")

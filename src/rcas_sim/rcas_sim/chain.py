@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +76,12 @@ class ChainConfig:
     length_m: float = 15.1
     width_m: float = 2.48
     output_step_s: float = 0.1
+
+    @cached_property
+    def braking_key(self) -> tuple:
+        """What a braking prediction depends on: configurations that differ elsewhere (the
+        estimator's, say) share their predictions."""
+        return (self.tram, self.adhesion, self.output_step_s)
 
     @classmethod
     def from_file(cls, path: str | Path | None = None) -> ChainConfig:
@@ -191,16 +198,17 @@ class TramChain:
         return braking(self.config, v0)
 
 
-_BRAKING: dict[tuple[int, float], tuple[float, np.ndarray, np.ndarray]] = {}
+_BRAKING: dict[tuple, tuple[float, np.ndarray, np.ndarray]] = {}
 
 
 def braking(config: ChainConfig, v0: float) -> tuple[float, np.ndarray, np.ndarray]:
     """The braking model's prediction from v0 (flat track, zero initial torque, as the braking
-    node by default): (stopping distance, t, s), remembered per configuration and speed."""
-    hit = _BRAKING.get((id(config), v0))
+    node by default): (stopping distance, t, s), remembered per braking model and speed."""
+    key = (config.braking_key, v0)
+    hit = _BRAKING.get(key)
     if hit is None:
         traj = predict_braking(v0, config.tram, config.adhesion, GradeProfile.constant(0.0), 0.0,
                                sample_dt=config.output_step_s)
         hit = (traj.stopping_distance_m, np.asarray(traj.t), np.asarray(traj.s))
-        _BRAKING[(id(config), v0)] = hit
+        _BRAKING[key] = hit
     return hit

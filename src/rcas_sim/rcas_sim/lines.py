@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rcas_common.paths import OSTRAVA_RUNNING_SIDE
 from rcas_common.track_map import Leg, TrackMap
 
 LINE_SPEED_MPS = 50.0 / 3.6     # the city's street limit for trams
@@ -207,7 +208,7 @@ def city_lines(track_map: TrackMap, seed: int = 1, refs: tuple[str, ...] | None 
     rng = np.random.default_rng(seed)
     placed: dict[str, list[Stop]] = {}
     lines = []
-    directions = track_map.running_directions('right')
+    directions = track_map.running_directions(OSTRAVA_RUNNING_SIDE)
     for ref in names:
         route = route_path(track_map, ref, directions=directions)
         cyclic = _is_cycle(track_map, route)

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
+from rcas_common.paths import OSTRAVA_RUNNING_SIDE
 from rcas_common.track_map import TrackMap
 from rcas_sim.chain import ChainConfig, TramChain, braking as chain_braking
 from rcas_sim.channel import DELAY_S, Channel
@@ -85,7 +86,7 @@ class TaskSpec:
     hazards: Hazards = Hazards()
     faults: Faults = Faults()
     refs: tuple[str, ...] = ()      # lines to run (empty: all)
-    running_side: str = 'right'     # Ostrava's trams run on the right: the estimators' running_side
+    running_side: str = OSTRAVA_RUNNING_SIDE   # the estimators' running_side: Ostrava's
 
 
 @dataclass
@@ -171,20 +172,6 @@ class TaskResult:
     applied: list[tuple[float, int, str, float]] = field(default_factory=list)   # hazards at opportunities
     wall_s: float = 0.0
     cpu_s: float = 0.0
-
-
-_DEPLOYED: dict[tuple[int, str], tuple[ChainConfig, ChainConfig]] = {}
-
-
-def _deployed(config: ChainConfig, running_side: str) -> ChainConfig:
-    """The tram's configuration on this network (its running side), one object per pair:
-    the braking predictions are remembered per configuration object."""
-    if config.estimator.running_side == running_side:
-        return config
-    key = (id(config), running_side)
-    if key not in _DEPLOYED:    # the given one is kept too, so its id is not reused
-        _DEPLOYED[key] = (config, replace(config, estimator=replace(config.estimator, running_side=running_side)))
-    return _DEPLOYED[key][1]
 
 
 def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chains: dict[int, TramChain],
@@ -287,7 +274,9 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     schedule = _Schedule.draw(len(plans), spec)
     rng = np.random.default_rng([spec.seed, 2])
     out = TaskResult(asdict(spec))
-    config = _deployed(config or ChainConfig.from_file(), spec.running_side)
+    config = config or ChainConfig.from_file()
+    if config.estimator.running_side != spec.running_side:
+        config = replace(config, estimator=replace(config.estimator, running_side=spec.running_side))
 
     def stopping_m(v: float) -> float:
         """The braking model's stopping distance at v (the decision's d_br)."""
