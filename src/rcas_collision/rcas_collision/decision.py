@@ -255,6 +255,29 @@ def most_travel_m(v0: float, accel_mps2: float, max_speed_mps: float, t: float) 
     return v0 * t1 + 0.5 * accel_mps2 * t1 * t1 + max_speed_mps * (t - t1)
 
 
+def travelled_m(t: float, v0: float, accel_mps2: float = 0.0) -> float:
+    """How far a tram at v0 braking at ``accel_mps2`` (<= 0) travels in t (to its stop)."""
+    if v0 <= 0.0:
+        return 0.0
+    if accel_mps2 < 0.0:
+        t = min(t, v0 / -accel_mps2)
+        return v0 * t + 0.5 * accel_mps2 * t * t
+    return v0 * t
+
+
+def arrival_s(distance_m: float, v0: float, accel_mps2: float = 0.0) -> float:
+    """When a tram at v0 braking at ``accel_mps2`` (<= 0) has travelled ``distance_m``:
+    0 for none, inf when it stops (or stands) short of it."""
+    if distance_m <= 0.0:
+        return 0.0
+    if v0 <= 0.0:
+        return math.inf
+    if accel_mps2 >= 0.0:
+        return distance_m / v0
+    disc = v0 * v0 + 2.0 * accel_mps2 * distance_m
+    return math.inf if disc < 0.0 else (v0 - math.sqrt(disc)) / -accel_mps2
+
+
 def stale_widening_m(other: Other, rel: int, travel_m: float, age_s: float, config: DecisionConfig) -> float:
     """How much nearer to me a tram can be than its last CAM, propagated, says.
 
@@ -387,7 +410,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
         standing = other.speed_mps < 0.1
         my_tracks = ahead.first
         reach = other.speed_mps * 20.0 + 50.0
-        widened = stale_widening_m(other, -1, other.speed_mps * age, age, config)   # towards the merge
+        widened = stale_widening_m(other, -1, travel, age, config)   # towards the merge
         for its_path in _its_paths(track_map, proj.track_id, proj.s_m, other_dir, reach):
             d_other = 0.0
             for k, leg in enumerate(its_path):
@@ -409,10 +432,11 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                     its_foul = track_map.fouling_distance_m(its_path, d_other, my_before)
                     if standing and d_other - its_foul - widened > 0.0:
                         break
-                    cand = Placed(other.station_id, max(d_mine - mine_foul, 0.0), -other.speed_mps, TYPE_FLANK,
-                                  other_to_conflict_m=max(d_other - its_foul - other.speed_mps * age - widened, 0.0),
+                    cand = Placed(other.station_id, max(d_mine - mine_foul, 0.0), -v_now, TYPE_FLANK,
+                                  other_to_conflict_m=max(d_other - its_foul - travel - widened, 0.0),
                                   zone_m=min(mine_foul, d_mine), other_zone_m=its_foul,
-                                  other_length_m=other.length_m, widened_m=widened)
+                                  other_length_m=other.length_m, widened_m=widened,
+                                  other_accel_mps2=0.0 if widened > 0.0 else a_o)
                     if best is None or cand.gap_m < best.gap_m:
                         best = cand
                     break
@@ -496,7 +520,8 @@ def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarra
 def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: DecisionConfig,
                    my_length_m: float) -> float:
     """The least distance between my front and the other over my trajectory (flank: how far
-    short of the conflict point I stop, negative when I cannot and the other is there)."""
+    short of the conflict point I stop, negative when I cannot and the other is there; when
+    we pass it at different times, how far short of it one is while the other is in it)."""
     stop_s = float(my_s[-1])
     if placed.collision_type == TYPE_FLANK:
         short = placed.gap_m - stop_s
@@ -512,11 +537,23 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
             # I stop fouling the merge: a tram arriving later than it needs to see me and
             # stop (t_r, then its braking) can stop itself.
             t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
-        # one that stands in the conflict zone stays there: it is an obstacle
-        o_in = placed.other_to_conflict_m / v_o if v_o > 0 else (0.0 if placed.other_to_conflict_m <= 0.0 else math.inf)
-        o_out = ((placed.other_to_conflict_m + placed.other_zone_m + placed.other_length_m) / v_o
-                 if v_o > 0 else math.inf)
-        return short if (o_in <= t_out and o_out >= t_in) else config.safety_margin_m + 1e-3
+        # It comes on at its speed, or braking as its CAM says (towards its signal, as a tram
+        # ahead brakes to a stop): one that stops, or stands, in the conflict zone stays
+        # there, an obstacle; one that stops short of it never arrives.
+        a_o = placed.other_accel_mps2
+        o_in = arrival_s(placed.other_to_conflict_m, v_o, a_o)
+        o_out = arrival_s(placed.other_to_conflict_m + placed.other_zone_m + placed.other_length_m, v_o, a_o)
+        if o_in <= t_out and o_out >= t_in:
+            return short
+        # We miss each other: by how far, so that d_s and the uncertainty widening (a
+        # distance) judge it. Before, a miss was d_s + 1 mm: every widening made it a
+        # WARNING, even of a tram standing 16 m short of the zone as I stood inside it.
+        sep = 0.0
+        if o_in > t_out:     # it arrives after I clear: how far short of the zone it is then
+            sep = placed.other_to_conflict_m - travelled_m(t_out, v_o, a_o)
+        if o_out < t_in:     # it has cleared before I arrive: how far short of the zone I am then
+            sep = max(sep, placed.gap_m - float(np.interp(o_out, my_t, my_s)))
+        return sep
     v_o = placed.other_speed_mps
     if v_o >= 0.0:
         # Ahead of me, standing or driving away: at constant speed, or braking to a stop

@@ -419,6 +419,73 @@ def test_flank_at_a_merging_switch(net):
     assert decide(me, 50.0, True, [far], net, CFG).level != LEVEL_WARNING
 
 
+def test_a_merging_tram_braking_to_its_signal_is_judged_on_that_braking(net):
+    # It comes down 'diverging' at 6 m/s, 25 m short of its fouling point, while I pass
+    # the merge: at its speed it is in the zone when I am, but its CAM says it brakes at
+    # 1 m/s2, to a stop 18 m on, 7 m short (it waits at its signal). A third of a city
+    # sweep's nuisance WARNINGs were flank ones of trams doing just that.
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    me = Own(100.0, 'straight', 100.0, 10.0, -1, True)
+    coming = cam_on(net, 'diverging', foul + 25.0, -1, 6.0)
+    assert decide(me, 50.0, True, [coming], net, CFG).level == LEVEL_WARNING
+    braking = replace(coming, accel_mps2=-1.0)
+    d = decide(me, 50.0, True, [braking], net, CFG)
+    assert d.collision_type == TYPE_FLANK and d.level != LEVEL_WARNING and d.margin_m > 0.0
+    # braking too gently to stop short (0.5 m/s2: 36 m), it is still there when I am
+    assert decide(me, 50.0, True, [replace(coming, accel_mps2=-0.5)], net, CFG).level == LEVEL_WARNING
+    # 0.3 s on, its CAM propagated: braked, not at its CAM's speed
+    later = replace(me, t=100.3)
+    assert decide(later, 50.0, True, [braking], net, CFG).level != LEVEL_WARNING
+    # a stale CAM's braking is not relied on: it may have released its brake since
+    stale = replace(braking, t=100.0 - 2.0)
+    assert decide(me, 50.0, True, [stale], net, CFG).level == LEVEL_WARNING
+
+
+def test_a_flank_near_miss_is_judged_by_how_far_we_miss():
+    # I pass the merge at 10 m/s (my rear clears the zone, 43.1 m on, at 4.31 s); it comes
+    # at 8 m/s and reaches its fouling point 0.3 s later: it is 2.4 m short of it then
+    from rcas_collision.decision import Placed, min_separation
+    t = np.linspace(0.0, 10.0, 101)
+    s = 10.0 * t
+    after = Placed(7, 20.0, -8.0, TYPE_FLANK, other_to_conflict_m=8.0 * 4.31 + 2.4, zone_m=8.0,
+                   other_zone_m=9.0, other_length_m=15.1)
+    assert min_separation(after, t, s, CFG, 15.1) == pytest.approx(2.4, abs=0.01)
+    # it clears the zone (its rear 24.1 m on) at 3.01 s, when I am still 9.9 m short of it
+    before = replace(after, gap_m=40.0, other_to_conflict_m=0.0)
+    assert min_separation(before, t, s, CFG, 15.1) == pytest.approx(40.0 - 10.0 * 24.1 / 8.0)
+    # in the zone together: how far past my fouling point I get (negative)
+    both = replace(after, other_to_conflict_m=8.0 * 3.0)
+    assert min_separation(both, t, s, CFG, 15.1) == pytest.approx(20.0 - 100.0)
+
+
+def test_standing_in_the_zone_i_am_not_warned_of_a_tram_waiting_short_of_it(net):
+    # I stand with my front 3 m inside the zone (the other tram's signal holds it); it waits
+    # 10 m short of its fouling point, its CAM saying 0.5 m/s and braking (a standing
+    # tram's estimate is not exactly 0): it stops 0.6 m on. Widened by 2 sigma of 2 m and
+    # 2 m (5.7 m) and d_s 1 m, it stays 2.7 m short: no tone. Before, a miss in time was d_s + 1 mm, and any
+    # widening made it a WARNING (a half of a city sweep's flank nuisance had gap 0).
+    cfg = DecisionConfig(lookahead_s=0.1, safety_margin_m=1.0, uncertainty_sigmas=2.0,
+                         normal_braking_mps2=1.3, braking_uncertainty_sigmas=1.0)
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    me = Own(100.0, 'straight', foul - 3.0, 0.0, -1, True, position_std_m=2.0)
+    waiting = replace(cam_on(net, 'diverging', foul + 10.0, -1, 0.5), accel_mps2=-0.2, position_std_m=2.0)
+    d = decide(me, 0.0, True, [waiting], net, cfg)
+    assert d.collision_type == TYPE_FLANK and d.gap_m == 0.0
+    assert d.level == LEVEL_NONE and d.margin_m == pytest.approx(10.0 - 0.625 - 1.0 - 4.0 * math.sqrt(2.0), abs=0.3)
+    # 3 m short, it is within the widening: it might be fouling already
+    close = replace(cam_on(net, 'diverging', foul + 3.0, -1, 0.5), accel_mps2=-0.2, position_std_m=2.0)
+    assert decide(me, 0.0, True, [close], net, cfg).level == LEVEL_WARNING
+
+
+def test_arrival_time_braking_or_not():
+    from rcas_collision.decision import arrival_s
+    assert arrival_s(0.0, 0.0) == 0.0 and arrival_s(10.0, 0.0) == math.inf
+    assert arrival_s(30.0, 6.0) == pytest.approx(5.0)
+    assert arrival_s(10.0, 6.0, -1.0) == pytest.approx(2.0)     # 6*2 - 0.5*4 = 10
+    assert arrival_s(18.0, 6.0, -1.0) == pytest.approx(6.0)     # its stop, exactly
+    assert arrival_s(18.5, 6.0, -1.0) == math.inf
+
+
 def test_a_planned_stop_holds_the_tone_no_later_than_eq3(depot):
     # 6 m/s towards a standing tram 15 m ahead, d_br 10 m: a normal stop (1.3 m/s2) begun
     # now takes 13.8 m and stops short, but a driver who has not braked needs t_r + d_br +

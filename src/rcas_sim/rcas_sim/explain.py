@@ -72,6 +72,14 @@ def _f(x: float, digits: int = 1) -> str:
     return f'{x:.{digits}f}' if math.isfinite(x) else '—'
 
 
+def _judged(r: WatchRow) -> str:
+    """The tram the decision judged worst, whichever kind (a flank's merging tram too)."""
+    if r.judged_other == 0:
+        return '—'
+    return (f'{r.judged_other}: {_f(r.judged_speed_mps)}, {_f(r.judged_accel_mps2)} '
+            f'({_f(r.judged_cam_speed_mps)}, {_f(r.judged_cam_accel_mps2)}, {_f(r.judged_cam_age_s)} s)')
+
+
 def table(e: Explanation, every_s: float = 0.5) -> str:
     """The explanation as text: a header and a row per ``every_s`` (every tick within 1 s of
     the last moment and of the first warning)."""
@@ -79,8 +87,9 @@ def table(e: Explanation, every_s: float = 0.5) -> str:
             f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
             f'{"collided" if e.collided else "no collision"} with it')
     lines = [head, '| t | v | a | gap | attends | est track | est v | est a | p | σ_s | CAM age | level | '
-                   'judged gap | margin | d_br | reaction | d_s+widen | status | ahead on | its est | its CAM on (off mine) |',
-             '|' + '---|' * 21]
+                   'judged gap | margin | d_br | reaction | d_s+widen | status | ahead on | its est | its CAM on (off mine) | '
+                   'judged tram: v, a (its CAM v, a, age) |',
+             '|' + '---|' * 22]
     keys = [x for x in (e.last_moment_s, e.warned_at_s) if math.isfinite(x)]
     for r in e.rows:
         near = any(abs(r.t - k) <= 1.0 + 1e-9 for k in keys)
@@ -91,7 +100,8 @@ def table(e: Explanation, every_s: float = 0.5) -> str:
             f'| {r.est_track} | {_f(r.est_speed_mps, 2)} | {_f(r.est_accel_mps2, 2)} | {_f(r.branch_probability, 2)} '
             f'| {_f(r.position_std_m, 2)} | {_f(r.cam_age_s)} | {r.level}{"" if r.judged else " (degraded)"} '
             f'| {_f(r.judged_gap_m)} | {_f(r.margin_m)} | {_f(r.braking_m)} | {_f(r.reaction_m)} | {_f(r.safety_m)} '
-            f'| {r.status} | {r.ahead_track} | {r.ahead_est_track} | {r.cam_track} ({_f(r.cam_offset_m)}) |')
+            f'| {r.status} | {r.ahead_track} | {r.ahead_est_track} | {r.cam_track} ({_f(r.cam_offset_m)}) '
+            f'| {_judged(r)} |')
     return '\n'.join(lines)
 
 

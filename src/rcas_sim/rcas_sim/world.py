@@ -150,6 +150,12 @@ class WatchRow:
     ahead_est_track: str = ''      # and the track nearest its last CAM's position
     cam_track: str = ''
     cam_offset_m: float = math.nan  # that CAM position's distance from the track I am on
+    judged_other: int = 0            # the tram the decision judged worst (any kind: a flank's
+    judged_speed_mps: float = math.nan   # merging tram too): its true speed and acceleration,
+    judged_accel_mps2: float = math.nan
+    judged_cam_speed_mps: float = math.nan   # and its last CAM's as I heard them
+    judged_cam_accel_mps2: float = math.nan
+    judged_cam_age_s: float = math.nan
 
 
 @dataclass
@@ -197,7 +203,21 @@ def _watch_row(t: float, m, traffic: Traffic, i: int, sid: list[int], est, chain
         t - cam.t if cam is not None else nan, cam.speed_mps if cam is not None else nan,
         d.level, d.judged, d.gap_m, d.margin_m, d.braking_distance_m, d.reaction_distance_m,
         d.safety_margin_m, d.status, traffic.place(j)[0] if j >= 0 else '',
-        its_est.track_id if its_est is not None else '', cam_track, cam_offset)
+        its_est.track_id if its_est is not None else '', cam_track, cam_offset,
+        *_judged_terms(t, d.other_station_id, traffic, sid, chain))
+
+
+def _judged_terms(t: float, station: int, traffic: Traffic, sid: list[int], chain: TramChain) -> tuple:
+    """(id, true speed, true acceleration, CAM speed, CAM acceleration, CAM age) of the tram a
+    decision judged worst; NaN for what is not known."""
+    nan = math.nan
+    if station == 0 or station not in sid:
+        return station, nan, nan, nan, nan, nan
+    m = traffic.motion[sid.index(station)]
+    cam = chain.others.get(station)
+    if cam is None:
+        return station, m.v, m.a, nan, nan, nan
+    return station, m.v, m.a, cam.speed_mps, cam.accel_mps2, t - cam.t
 
 
 def _poisson_times(rng: np.random.Generator, rate_per_h: float, t0: float, t1: float) -> list[float]:

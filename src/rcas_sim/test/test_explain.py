@@ -40,7 +40,12 @@ def test_a_conflict_explained_tick_by_tick(ostrava, tmp_path):
         assert e.warned_at_s == pytest.approx(onsets[0]) and math.isfinite(e.lead_s)
     gap_rows = [r for r in e.rows if r.ahead == 10005]
     assert gap_rows and all(math.isfinite(r.gap_m) and r.speed_mps >= 0.0 for r in gap_rows)
+    # the tram judged worst, whatever the kind, with its truth and its CAM: here the one ahead
+    judged = [r for r in e.rows if r.judged_other == 10005]
+    assert judged and all(r.judged_cam_age_s == r.cam_age_s and r.judged_cam_speed_mps == r.cam_speed_mps
+                          and math.isfinite(r.judged_speed_mps) for r in judged if r.ahead == 10005)
     text = table(e)
+    assert '| 10005: ' in text
     assert text.startswith('seed 6: tram 10111 ran into 10005 (rear) at 48.8 s') and '| 46.5 |' in text
     # ... and from a sweep's directory, as a user runs it
     (tmp_path / 'tasks').mkdir()
