@@ -427,7 +427,14 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                         break
                     # the merge: where its path enters the shared track; the conflict zone
                     # starts earlier, where the two tracks come within a tram's clearance
-                    d_mine += abs(leg.s_from - my_leg.s_from)
+                    entry = (leg.s_from - my_leg.s_from) * my_leg.direction
+                    if entry < -1e-6:
+                        # it enters the track I am on behind me: it will follow me (or
+                        # drive away from me). Taken for a merge as far ahead of me as it
+                        # is behind (an abs()), a tram joining behind me was a WARNING 48 m
+                        # ahead of me at 13.9 m/s (city seed 7, 72.5 s), braked for at 2 m/s2.
+                        break
+                    d_mine += entry
                     mine_foul = track_map.fouling_distance_m(my_path, d_mine, its_before)
                     its_foul = track_map.fouling_distance_m(its_path, d_other, my_before)
                     if standing and d_other - its_foul - widened > 0.0:

@@ -543,6 +543,16 @@ def test_a_tram_following_me_is_no_flank_at_the_switch_ahead(net):
         assert d.judged and d.level == LEVEL_NONE and d.other_station_id == 0
 
 
+def test_a_tram_joining_my_track_behind_me_is_no_flank(net):
+    # I drive 'approach' away from the toe (20 m behind me); the other comes down
+    # 'diverging' to the same toe and enters 'approach' behind me, driving my way: it
+    # follows me. Taken for a merge 20 m ahead (the distance's abs()), it was a WARNING.
+    me = Own(100.0, 'approach', 280.0, 10.0, -1, True)
+    for s, speed in ((30.0, 12.0), (10.0, 14.0), (60.0, 8.0)):
+        d = decide(me, 30.0, True, [cam_on(net, 'diverging', s, -1, speed)], net, CFG)
+        assert d.judged and d.level == LEVEL_NONE and d.other_station_id == 0, (s, d)
+
+
 def test_braking_for_a_merge_signal_is_a_planned_stop(net):
     # 7 m/s, braking at 1.2 m/s2 to stop 20 m on, 30 m short of my fouling point, while a
     # tram passes through the merge: short on the best estimate, so no tone, though the
