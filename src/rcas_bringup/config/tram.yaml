@@ -18,6 +18,7 @@
     var_s: 25.0                 # sigma_1
     var_v: 0.25                 # sigma_2
     var_a: 0.1                  # sigma_3
+    standstill_speed_std_mps: 0.05  # two tachograph zeros in a row: standing (wheel pulses)
     driving_direction: 1
     antenna_offset_m: 2.0       # OBU antenna on the roof above the cab
     max_offtrack_m: 25.0

@@ -114,6 +114,11 @@ class EstimatorConfig:
             map's own error and the antenna's place are never better).
         imu_gravity_compensated: True when the IMU driver already removed
             gravity from linear_acceleration (REP 145: it includes it).
+        standstill_speed_std_mps: A tachograph counts wheel pulses: two readings of 0 in a
+            row say the tram stands, to the pulse resolution, and are weighed with this
+            standard deviation instead of var_v's (0: as any reading, the paper). A
+            standing tram's estimate otherwise wanders +-0.15 m/s on the GNSS noise (city,
+            1 sigma), and its CAM tells every other tram it moves.
         running_side: 'right' or 'left' when trams run on that side of a double-track
             street, so each of its two tracks is driven one way (the map's
             ``running_directions``); '' when nothing is known. Between two parallel
@@ -136,6 +141,7 @@ class EstimatorConfig:
     max_dead_reckoning_s: float = 120.0
     min_fix_std_m: float = 0.02
     imu_gravity_compensated: bool = False
+    standstill_speed_std_mps: float = 0.0
     running_side: str = ''
 
     def __post_init__(self) -> None:
@@ -146,6 +152,7 @@ class EstimatorConfig:
         require(self, ('max_offtrack_m', 'max_position_std_m', 'max_speed_std_mps', 'gnss_timeout_s', 'max_speed_mps',
                        'max_accel_mps2', 'speed_margin_mps', 'max_tram_accel_mps2',
                        'max_dead_reckoning_s', 'min_fix_std_m'), EstimatorError)
+        require(self, ('standstill_speed_std_mps',), EstimatorError, allow_zero=True)
 
 
 def config_from_params(p: Mapping[str, Any]) -> EstimatorConfig:
@@ -166,6 +173,7 @@ def config_from_params(p: Mapping[str, Any]) -> EstimatorConfig:
         max_dead_reckoning_s=p.get('max_dead_reckoning_s', d.max_dead_reckoning_s),
         min_fix_std_m=p.get('min_fix_std_m', d.min_fix_std_m),
         imu_gravity_compensated=p.get('imu_gravity_compensated', d.imu_gravity_compensated),
+        standstill_speed_std_mps=p.get('standstill_speed_std_mps', d.standstill_speed_std_mps),
         running_side=p.get('running_side', d.running_side))
 
 
@@ -429,11 +437,24 @@ class TrackEstimator:
             s_meas, var = values[GNSS]
             cfg = replace(cfg, var_s=var)
             self._last_fix_t = t
+        if SPEED in values:
+            cfg = replace(cfg, var_v=self._tacho_var(float(values[SPEED])))
         z = Measurement(s_meas, values.get(SPEED), accel)
         self.state = self._bounded(kalman.step(self.state, t, z, cfg))
         return 1
 
     _last_fix_t = -math.inf
+    _last_tacho = math.nan
+
+    def _tacho_var(self, speed_mps: float) -> float:
+        """The variance a tachograph reading is weighed with: var_v, or the standstill's
+        when it and the reading before it are 0 (no wheel pulses). One zero alone may be
+        a slow tram between pulses."""
+        still = speed_mps == 0.0 and self._last_tacho == 0.0
+        self._last_tacho = speed_mps
+        std = self.config.standstill_speed_std_mps
+        var = self.config.filter.var_v
+        return min(var, std * std) if still and std > 0.0 else var
 
     def _bounded(self, st: FilterState) -> FilterState:
         """The state held within what a tram can do: |v| and |a| bounded (dead reckoning

@@ -209,7 +209,8 @@ class NetworkEstimator(TrackEstimator):
                 h.log_w -= self.net.wrong_way_log_odds_per_m * abs(h.state.s - d0)
         self._extend_paths()
         if SPEED in values:
-            self._scalar_update(t, kalman.V, float(values[SPEED]), cfg.var_v, SPEED, CHI2_1DOF_SPEED)
+            self._scalar_update(t, kalman.V, float(values[SPEED]), self._tacho_var(float(values[SPEED])),
+                                SPEED, CHI2_1DOF_SPEED)
         if ACCEL in values:
             self._scalar_update(t, kalman.A, values[ACCEL], cfg.var_a, ACCEL, CHI2_1DOF)
         if GNSS in values:

@@ -85,6 +85,9 @@ class EstimatorNode(ros.GuardedNode):
             'imu_gravity_compensated': (False, ros.plain_param(
                 'True when the IMU driver removed gravity from linear_acceleration (REP 145: it is included; '
                 'then it is removed with the IMU orientation where given, else with the map grade)')),
+            'standstill_speed_std_mps': (0.0, ros.float_param(
+                'Two tachograph readings of 0 in a row (no wheel pulses: standing) are weighed with this '
+                'standard deviation instead of var_v, m/s (0: as any reading, the paper)', 0.0, 1.0)),
             'running_side': ('', ros.plain_param(
                 "'right' or 'left': the side trams run on in double-track streets, so each of the two "
                 "tracks is driven one way and a hypothesis driving one against it loses weight; '': unknown")),

@@ -113,3 +113,45 @@ def test_config_errors(depot):
         with pytest.raises(EstimatorError, match=r"estimator.track_id 'nope' is not a track of the map "
                                                  r"\(1 tracks: depot_1\)"):
             make_estimator(depot, EstimatorConfig(track_id='nope'), rule)
+
+
+@pytest.mark.parametrize('rule', ['single_track', 'multi_hypothesis'])
+def test_a_standing_tram_is_estimated_standing(depot, rule):
+    # It stands at 100 m for 60 s: fixes 10 Hz whose error drifts (2 m over 30 s, as the
+    # city's receiver) plus 1 m white, the IMU's noise, the tachograph reading 0 (no wheel
+    # pulses) at 2 Hz. Weighed as any reading (var_v), the speed follows the drift, above
+    # the 0.1 m/s a collision decision takes for standing; two zeros in a row weighed as a
+    # standstill hold it.
+    import numpy as np
+
+    phi = math.exp(-0.1 / 30.0)
+
+    def speeds(std):
+        rng = np.random.default_rng(3)
+        est = make_estimator(depot, EstimatorConfig(standstill_speed_std_mps=std), rule)
+        out, drift = [], 0.0
+        for k in range(600):
+            t = 0.1 * k
+            drift = phi * drift + math.sqrt(1.0 - phi * phi) * 2.0 * rng.normal()
+            p = depot.point_at('depot_1', 100.0 + drift + rng.normal(0.0, 1.0))
+            est.add_gnss(t, p.latitude_deg, p.longitude_deg)
+            est.add_accel(t, rng.normal(0.0, 0.1))
+            if k % 5 == 0:
+                est.add_speed(t, 0.0)
+            est.process(t)
+            if t >= 10.0:
+                out.append(abs(est.estimate(t).speed_mps))
+        return np.quantile(out, 0.95)
+
+    assert speeds(0.0) > 0.1          # measured 0.13 / 0.11 (single track / network)
+    assert speeds(0.05) < 0.04        # 0.03
+
+
+def test_one_tachograph_zero_alone_is_not_a_standstill(depot):
+    est = TrackEstimator(depot, EstimatorConfig(standstill_speed_std_mps=0.05))
+    var_v = est.config.filter.var_v
+    # a slow tram between wheel pulses reads 0 now and then: only a second zero in a row counts
+    assert [est._tacho_var(v) for v in (0.3, 0.0, 0.4, 0.0, 0.0, 0.0, 0.2)] == \
+        [var_v, var_v, var_v, var_v, 0.05 ** 2, 0.05 ** 2, var_v]
+    with pytest.raises(EstimatorError, match='standstill_speed_std_mps'):
+        EstimatorConfig(standstill_speed_std_mps=-0.1)
