@@ -240,9 +240,7 @@ def _other_direction(other: Other, track_map: TrackMap, track_id: str, s_m: floa
 
 def least_travel_m(v0: float, braking_mps2: float, t: float) -> float:
     """The shortest a tram at v0 can travel in t: braking at ``braking_mps2`` to a stop."""
-    v0 = max(v0, 0.0)
-    stop = v0 / braking_mps2
-    return v0 * v0 / (2.0 * braking_mps2) if t >= stop else v0 * t - 0.5 * braking_mps2 * t * t
+    return travelled_m(t, v0, -braking_mps2)
 
 
 def most_travel_m(v0: float, accel_mps2: float, max_speed_mps: float, t: float) -> float:
@@ -373,8 +371,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
     # when its CAM says it decelerates.
     a_o = min(other.accel_mps2, 0.0) if math.isfinite(other.accel_mps2) else 0.0
     v_now = max(other.speed_mps + a_o * age, 0.0)
-    travel = (other.speed_mps * age + 0.5 * a_o * age * age if v_now > 0.0 else
-              (other.speed_mps ** 2 / (-2.0 * a_o) if a_o < 0.0 else other.speed_mps * age))
+    travel = travelled_m(age, other.speed_mps, a_o)
     best: Placed | None = None
     for proj, other_dir in candidates:
         for d0, leg in ahead.legs.get(proj.track_id, ()):
@@ -397,8 +394,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
                 continue  # behind me on this path
             kind = TYPE_HEAD_ON if rel < 0 else TYPE_REAR_END
             cand = Placed(other.station_id, near, speed, kind, other_length_m=other.length_m,
-                          widened_m=widened, other_accel_mps2=min(other.accel_mps2, 0.0)
-                          if math.isfinite(other.accel_mps2) else 0.0)
+                          widened_m=widened, other_accel_mps2=a_o)
             if best is None or cand.gap_m < best.gap_m:
                 best = cand
         if best is not None or other_dir == 0:
