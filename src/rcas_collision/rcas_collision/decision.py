@@ -473,7 +473,7 @@ def my_trajectory(speed_mps: float, reaction_time_s: float, braking_t: np.ndarra
     the build-up had been waited for already, stopped 1-3 m shorter (5-10 m/s) than the
     model predicts from that speed and than a driver braking then does.
     """
-    t_react = np.linspace(0.0, reaction_time_s, 11)
+    t_react = ramp(reaction_time_s, 11)
     a = accel_mps2 if math.isfinite(accel_mps2) else 0.0
     if a == 0.0 or speed_mps <= 0.0:
         return (np.concatenate([t_react, reaction_time_s + braking_t[1:]]),
@@ -564,7 +564,7 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
         a_o = placed.other_accel_mps2
         if a_o < 0.0 and v_o > 0.0:
             t_stop = v_o / -a_o
-            t = np.union1d(my_t, np.linspace(0.0, max(t_stop, float(my_t[-1])), 40))
+            t = np.union1d(my_t, ramp(max(t_stop, float(my_t[-1])), 40))
             tc = np.minimum(t, t_stop)
             other = placed.gap_m + v_o * tc + 0.5 * a_o * tc * tc
             return float(np.min(other - np.interp(t, my_t, my_s)))
@@ -574,17 +574,32 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
     t_r, a = config.reaction_time_s, config.other_braking_mps2
     v = -v_o
     t_stop_o = t_r + v / a
-    t = np.union1d(my_t, np.linspace(0.0, max(t_stop_o, float(my_t[-1])), 50))
+    t = np.union1d(my_t, ramp(max(t_stop_o, float(my_t[-1])), 50))
     travel_o = np.where(t < t_r, v * t, v * t_r + v * (np.minimum(t, t_stop_o) - t_r)
                         - 0.5 * a * (np.minimum(t, t_stop_o) - t_r) ** 2)
     mine = np.interp(t, my_t, my_s)  # I stay where I stopped after my last point
     return float(np.min(placed.gap_m - travel_o - mine))
 
 
+_STEPS: dict[int, np.ndarray] = {}
+
+
+def ramp(stop: float, n: int) -> np.ndarray:
+    """``np.linspace(0.0, stop, n)``, the same values, without its general machinery: a
+    decision builds four or five of them per tram judged, ten times a second (a sixth of
+    its time went to linspace's checks)."""
+    steps = _STEPS.get(n)
+    if steps is None:
+        steps = _STEPS[n] = np.arange(n, dtype=float)
+    out = steps * (stop / (n - 1))
+    out[-1] = stop
+    return out
+
+
 def constant_braking(v0: float, decel_mps2: float) -> tuple[np.ndarray, np.ndarray]:
     """(t, s) of braking from v0 to a stop at a constant deceleration, 21 points."""
     t_stop = v0 / decel_mps2 if v0 > 0.0 and decel_mps2 > 0.0 else 0.0
-    t = np.linspace(0.0, t_stop, 21)
+    t = ramp(t_stop, 21)
     return t, (v0 * t - 0.5 * decel_mps2 * t * t if t_stop > 0.0 else np.zeros_like(t))
 
 
@@ -604,8 +619,32 @@ class RecentAcceleration:
             self.samples.popleft()
         if len(self.samples) < 3:
             return (accel_mps2, 1.0) if math.isfinite(accel_mps2) else (0.0, 0.0)   # no braking yet
-        a = np.array([x for _, x in self.samples])
-        return float(a.mean()), float(a.std(ddof=1) / math.sqrt(len(a)))
+        a = [x for _, x in self.samples]
+        n = len(a)
+        mean = _sum(a) / n
+        return mean, math.sqrt(_sum([(x - mean) * (x - mean) for x in a]) / (n - 1)) / math.sqrt(n)
+
+
+def _sum(xs: list[float]) -> float:
+    """The sum in numpy's own order (pairwise, eight partial sums), so that the mean and
+    standard deviation are those of ``np.mean``/``np.std`` to the last bit, in a tenth of
+    their time on the ten samples of a second."""
+    n = len(xs)
+    if n < 8:
+        total = 0.0
+        for x in xs:
+            total += x
+        return total
+    r = xs[:8]
+    i, end = 8, n - n % 8
+    while i < end:
+        for j in range(8):
+            r[j] += xs[i + j]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for x in xs[end:]:
+        total += x
+    return total
 
 
 def standing_speed_mps(own: Own, config: DecisionConfig) -> float:

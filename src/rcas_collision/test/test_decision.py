@@ -670,3 +670,24 @@ def test_a_driver_who_brakes_ends_a_held_warning():
     # the driver brakes and that braking stops short: the warning has done its job
     braking = replace(calm, driver_braking=True, status='braking under way (-1.1 m/s2)')
     assert latch.apply(0.6, braking).level == LEVEL_NONE
+
+
+def test_ramp_and_recent_acceleration_are_numpy_to_the_bit():
+    """The decision's fast paths give numpy's own values: a ramp is np.linspace, the mean
+    acceleration and its standard error are np.mean and np.std(ddof=1) / sqrt(n)."""
+    from rcas_collision.decision import RecentAcceleration, ramp
+
+    rng = np.random.default_rng(11)
+    for stop in np.concatenate([[0.0, 1.0, 1e-9], rng.exponential(10.0, 300)]):
+        for n in (11, 21, 40, 50):
+            assert np.array_equal(ramp(float(stop), n), np.linspace(0.0, float(stop), n))
+    for scale, window_s in ((0.01, 1.0), (0.3, 1.0), (2.0, 3.0)):
+        acc = RecentAcceleration(window_s=window_s)
+        sizes = set()
+        for k in range(300):
+            got = acc.add(k * 0.1 + (k // 50) * 0.01, float(rng.normal(-0.5, scale)))
+            arr = np.array([x for _, x in acc.samples])
+            if len(arr) >= 3:
+                sizes.add(len(arr))
+                assert got == (float(arr.mean()), float(arr.std(ddof=1) / math.sqrt(len(arr))))
+        assert sizes >= {3, 8, 10, 11}     # below and above numpy's eight partial sums

@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -32,6 +33,7 @@ _GEOD = Geod(ellps='WGS84')
 # track (inside the map) a tram may report itself before it is not on one (misbehaviour).
 MAX_TRAM_SPEED_MPS = 80.0 / 3.6
 OFF_TRACK_M = 50.0
+NEAR_CELL_M = 5.0   # the cells of TrackMap.within_distance
 RUNNING_SIDES = ('right', 'left')   # on which side of a double-track street trams run
 
 
@@ -407,6 +409,16 @@ class TrackMap:
         self._index = PointGrid(pts)
         self._index_seg = seg_of
         self._index_spacing = 2.5  # max distance from any track point to an index point
+        # The same geometry as Python floats, for the queries on a few segments that every
+        # estimator and decision asks at 10 Hz (a track position, a fix on a hypothesis'
+        # window): numpy's dispatch costs more than the arithmetic there.
+        self._seg_py = list(zip(self._a[:, 0].tolist(), self._a[:, 1].tolist(), self._d[:, 0].tolist(),
+                                self._d[:, 1].tolist(), self._len2.tolist()))
+        self._s0_py = self._s0.tolist()
+        self._track_py = {tid: (t.s.tolist(), t.xy[:, 0].tolist(), t.xy[:, 1].tolist(), t.heading.tolist(),
+                                int(self._seg_first[self._k[tid]]))
+                          for tid, t in self.tracks.items()}
+        self._near: dict[tuple[int, int], float] = {}   # fine cell: how far its points may be from a track
 
     # -- loading ---------------------------------------------------------------
 
@@ -553,6 +565,19 @@ class TrackMap:
         """Distance to the nearest track, within the index spacing (2.5 m) and fast."""
         return self._index.nearest_distance(x, y)
 
+    def within_distance(self, x: float, y: float, distance_m: float) -> bool:
+        """Whether ``distance_to_nearest(x, y) <= distance_m``, answered for most points on
+        or near a track from a remembered bound of their 5 m cell: a point is no farther
+        from the tracks than its cell's centre is, plus half the cell's diagonal."""
+        key = (math.floor(x / NEAR_CELL_M), math.floor(y / NEAR_CELL_M))
+        bound = self._near.get(key)
+        if bound is None:
+            if len(self._near) >= 65536:   # bounded: a long run visits new cells for good
+                self._near.clear()
+            centre = self._index.nearest_distance((key[0] + 0.5) * NEAR_CELL_M, (key[1] + 0.5) * NEAR_CELL_M)
+            bound = self._near[key] = centre + NEAR_CELL_M / math.sqrt(2.0)
+        return bound <= distance_m or self._index.nearest_distance(x, y) <= distance_m
+
     def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
         """The nearest point of every track within radius_m, nearest first."""
         segs = self._segments_near(x, y, radius_m + self._index_spacing)
@@ -583,11 +608,30 @@ class TrackMap:
                    s_hi: float = math.inf) -> Projection:
         """Projection onto one track, restricted to the stretch s_lo..s_hi."""
         t = self._track(track_id)
-        first = int(self._seg_first[self._k[track_id]])
-        n = len(t.s)
-        i0 = min(max(int(t.s.searchsorted(s_lo, side='right')) - 1, 0), n - 2)
-        i1 = min(max(int(t.s.searchsorted(s_hi, side='left')), 1), n - 1)
-        return self._project(x, y, np.arange(first + i0, first + max(i1, i0 + 1)))
+        if s_lo != s_lo or s_hi != s_hi:   # NaN: numpy's order of it, as before
+            first = int(self._seg_first[self._k[track_id]])
+            n = len(t.s)
+            i0 = min(max(int(t.s.searchsorted(s_lo, side='right')) - 1, 0), n - 2)
+            i1 = min(max(int(t.s.searchsorted(s_hi, side='left')), 1), n - 1)
+            return self._project(x, y, np.arange(first + i0, first + max(i1, i0 + 1)))
+        s, _, _, _, first = self._track_py[track_id]
+        n = len(s)
+        i0 = min(max(bisect_right(s, s_lo) - 1, 0), n - 2)
+        i1 = min(max(bisect_left(s, s_hi), 1), n - 1)
+        lo, hi = first + i0, first + max(i1, i0 + 1)
+        if hi - lo > 24:
+            return self._project(x, y, np.arange(lo, hi))
+        # The arithmetic of _foot, one segment at a time: the same values to the last bit.
+        best, best_d2, best_u, best_cross = lo, math.inf, 0.0, 0.0
+        for i, (ax, ay, dx, dy, len2) in enumerate(self._seg_py[lo:hi], lo):
+            rx, ry = x - ax, y - ay
+            u = (rx * dx + ry * dy) / len2
+            u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
+            ox, oy = rx - u * dx, ry - u * dy
+            d2 = ox * ox + oy * oy
+            if d2 < best_d2:
+                best, best_d2, best_u, best_cross = i, d2, u, dx * ry - dy * rx
+        return self._projection(best, best_u, best_d2, best_cross)
 
     def _segments_near(self, x: float, y: float, radius: float) -> np.ndarray:
         hits = self._index.within(x, y, radius)
@@ -603,13 +647,14 @@ class TrackMap:
 
     def _projection(self, i: int, u: float, dist2: float, cross: float) -> Projection:
         dist = math.sqrt(dist2)
-        seg = math.sqrt(self._len2[i])
+        _, _, dx, dy, len2 = self._seg_py[i]
+        seg = math.sqrt(len2)
         return Projection(
             track_id=self._ids[int(self._owner[i])],
-            s_m=float(self._s0[i] + u * seg),
+            s_m=self._s0_py[i] + u * seg,
             lateral_m=math.copysign(dist, cross) if dist > 0.0 else 0.0,
             distance_m=dist,
-            ux=float(self._d[i, 0] / seg), uy=float(self._d[i, 1] / seg),
+            ux=dx / seg, uy=dy / seg,
         )
 
     def _project(self, x: float, y: float, segs: np.ndarray) -> Projection:
@@ -690,11 +735,15 @@ class TrackMap:
         """Projected (x, y) at s and the segment index; s is clamped to the track."""
         t = self._track(track_id)
         s = min(max(s_m, 0.0), t.length_m)
-        i = min(max(int(t.s.searchsorted(s, side='right')) - 1, 0), len(t.s) - 2)
-        s0, s1 = t.s[i], t.s[i + 1]
+        ss, xs, ys, _, _ = self._track_py[track_id]
+        if s != s:   # NaN: numpy's order of it, as before
+            i = min(max(int(t.s.searchsorted(s, side='right')) - 1, 0), len(ss) - 2)
+        else:
+            i = min(max(bisect_right(ss, s) - 1, 0), len(ss) - 2)
+        s0, s1 = ss[i], ss[i + 1]
         u = (s - s0) / (s1 - s0)
-        (x0, y0), (x1, y1) = t.xy[i], t.xy[i + 1]
-        return float(x0 + u * (x1 - x0)), float(y0 + u * (y1 - y0)), i
+        x0, y0, x1, y1 = xs[i], ys[i], xs[i + 1], ys[i + 1]
+        return x0 + u * (x1 - x0), y0 + u * (y1 - y0), i
 
     def mismatch(self, digest: str, track_id: str | None) -> str | None:
         """Why a position made on some map (its digest, its track id; either may be empty)
@@ -761,7 +810,7 @@ class TrackMap:
         """Heading (degrees from north, clockwise) of driving in ``direction`` at s: what
         :meth:`point_at` gives, without the WGS84 position."""
         _, _, i = self.xy_at(track_id, s_m)
-        h = float(self._track(track_id).heading[i])
+        h = self._track_py[track_id][3][i]
         return h if direction > 0 else (h + 180.0) % 360.0
 
     def point_at(self, track_id: str, s_m: float, direction: int = 1) -> TrackPoint:

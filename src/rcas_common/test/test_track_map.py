@@ -379,3 +379,46 @@ def test_running_directions_of_a_double_track_pair():
     assert {k: -v for k, v in left.items()} == right
     with pytest.raises(TrackMapError, match='running side'):
         net.running_directions('middle')
+
+
+def test_the_scalar_queries_give_the_vectorised_values_to_the_bit():
+    """project_on and xy_at walk a few segments in Python floats (the estimator's and the
+    decision's 10 Hz queries); they must give what the numpy projection over the same
+    segments gives, bit for bit, on a short curve (the scalar path) and a long one (numpy)."""
+    k = np.arange(121)
+    arc = [[18.0 + 0.0004 * math.sin(i / 20.0), 49.0 + 0.0002 * i] for i in k]
+    tm = TrackMap.from_geojson(collection(line(arc[:21], 'short'), line([[x + 0.01, y] for x, y in arc], 'long')))
+    rng = np.random.default_rng(3)
+    checked = 0
+    for tid in ('short', 'long'):
+        length = tm.tracks[tid].length_m
+        for s in rng.uniform(-20.0, length + 20.0, 200):
+            x, y, _ = tm.xy_at(tid, float(s))
+            x, y = x + rng.normal(0.0, 8.0), y + rng.normal(0.0, 8.0)
+            assert tm.project_on(tid, x, y) == tm.project_xy(x, y, track_ids=[tid])
+            checked += 1
+            # a window: the projection onto its segments, as brute force has it
+            lo, hi = float(s) - 60.0, float(s) + 60.0
+            got = tm.project_on(tid, x, y, lo, hi)
+            t = tm.tracks[tid]
+            i0 = min(max(int(np.searchsorted(t.s, lo, side='right')) - 1, 0), len(t.s) - 2)
+            i1 = min(max(int(np.searchsorted(t.s, hi, side='left')), 1), len(t.s) - 1)
+            a, b = t.xy[i0:max(i1, i0 + 1)], t.xy[i0 + 1:max(i1, i0 + 1) + 1]
+            d = b - a
+            u = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / (d * d).sum(axis=1), 0.0, 1.0)
+            dist = np.hypot(a[:, 0] + u * d[:, 0] - x, a[:, 1] + u * d[:, 1] - y)
+            assert got.distance_m == pytest.approx(dist.min(), abs=1e-9)
+            assert lo - 60.0 <= got.s_m <= hi + 60.0 or not 0.0 <= s <= length
+    assert checked == 400 and len(tm.tracks['long'].s) > 100 and len(tm.tracks['short'].s) < 25
+
+
+def test_within_distance_is_distance_to_nearest_within(net):
+    rng = np.random.default_rng(5)
+    x0, y0, _ = net.xy_at('approach', 150.0)
+    points = rng.normal(0.0, 40.0, (3000, 2)) + (x0, y0)
+    for limit in (3.0, 25.0):
+        got = [net.within_distance(x, y, limit) for x, y in points]
+        assert got == [net.distance_to_nearest(x, y) <= limit for x, y in points]
+        assert 100 < sum(got) < 2900       # both answers were given
+    again = [net.within_distance(x, y, 25.0) for x, y in points]      # from the remembered cells
+    assert again == [net.distance_to_nearest(x, y) <= 25.0 for x, y in points]

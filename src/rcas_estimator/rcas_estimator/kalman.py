@@ -179,12 +179,18 @@ def predict_biased(state: FilterState, t: float, config: FilterConfig, tau_b: fl
     if dt == 0.0:
         return state
     phi = float(np.exp(-dt / tau_b))
-    F = np.zeros((4, 4))
-    F[:3, :3] = transition(dt)
-    F[B, B] = phi
-    Q = np.zeros((4, 4))
-    Q[:3, :3] = process_noise(dt, config.q)
-    Q[B, B] = var_b * (1.0 - phi * phi)
+    q = config.q
+    # F and Q of transition() and process_noise() with the bias row, written out: built
+    # from nested arrays they took most of the time of this, the network estimator's
+    # most frequent call (every hypothesis, every step)
+    F = np.array([[1.0, dt, 0.5 * dt * dt, 0.0],
+                  [0.0, 1.0, dt, 0.0],
+                  [0.0, 0.0, 1.0, 0.0],
+                  [0.0, 0.0, 0.0, phi]])
+    Q = np.array([[q * (dt**5 / 20.0), q * (dt**4 / 8.0), q * (dt**3 / 6.0), 0.0],
+                  [q * (dt**4 / 8.0), q * (dt**3 / 3.0), q * (dt**2 / 2.0), 0.0],
+                  [q * (dt**3 / 6.0), q * (dt**2 / 2.0), q * dt, 0.0],
+                  [0.0, 0.0, 0.0, var_b * (1.0 - phi * phi)]])
     return FilterState(t, F @ state.x, F @ state.P @ F.T + Q)
 
 

@@ -168,7 +168,7 @@ class NetworkEstimator(TrackEstimator):
     # -- inputs ------------------------------------------------------------------
 
     def _gnss_value(self, fix: Fix) -> Fix | str:
-        if self.map.distance_to_nearest(fix.x, fix.y) > self.config.max_offtrack_m:
+        if not self.map.within_distance(fix.x, fix.y, self.config.max_offtrack_m):
             self.nearest_rejected_m = self.map.project_xy(fix.x, fix.y).distance_m
             return f'fix more than {self.config.max_offtrack_m:.0f} m off every track'
         return fix
