@@ -98,7 +98,16 @@ def uper_decode(pdu: Any, data: bytes, name: str, message_id: int) -> dict[str, 
 
 def encode_cam(f: CamFields) -> bytes:
     """UPER bytes of a CAM with the basic and high-frequency containers (and low-frequency
-    container when vehicle_role is set)."""
+    container when vehicle_role is set).
+
+    Without a low-frequency container the CAM has a fixed shape and is written straight
+    as its bits (the same bytes as pycrate's, tested; `python bench/cam_codec.py`: about a
+    tenth of pycrate's time); with one, pycrate writes it.
+    """
+    return _encode(f)
+
+
+def _encode(f: CamFields, by_pycrate: bool = False) -> bytes:
     if not 0 <= f.station_id <= 4294967295:
         raise CodecError(f'stationID {f.station_id} is outside 0..4294967295')
     if not (math.isfinite(f.latitude_deg) and math.isfinite(f.longitude_deg)):
@@ -106,19 +115,32 @@ def encode_cam(f: CamFields) -> bytes:
     semi = to_etsi(f.position_confidence_m, 100, 0, 4094, 4095)
     heading = to_etsi(f.heading_deg % 360.0 if math.isfinite(f.heading_deg) else f.heading_deg,
                       10, 0, 3599, 3601)
+    heading_conf = to_etsi(f.heading_confidence_deg, 10, 1, 126, 127)
+    speed = to_etsi(max(f.speed_mps, 0.0) if math.isfinite(f.speed_mps) else f.speed_mps, 100, 0, 16382, 16383)
+    speed_conf = to_etsi(f.speed_confidence_mps, 100, 1, 126, 127)
+    drive = f.drive_direction if f.drive_direction in ('forward', 'backward') else 'unavailable'
+    length = to_etsi(f.vehicle_length_m, 10, 1, 1022, 1023)
+    width = to_etsi(f.vehicle_width_m, 10, 1, 61, 62)
+    accel = to_etsi(f.longitudinal_acceleration_mps2, 10, -160, 160, 161)
+    lat = to_etsi(f.latitude_deg, 1e7, -900000000, 900000000, 900000001)
+    lon = to_etsi(f.longitude_deg, 1e7, -1800000000, 1800000000, 1800000001)
+    alt = to_etsi(f.altitude_m, 100, -100000, 800000, 800001)
+    delta = int(f.generation_delta_time) % 65536
+    if not by_pycrate and f.vehicle_role is None and 0 <= int(f.station_type) <= 255:
+        return _write_common((PROTOCOL_VERSION, MESSAGE_ID_CAM, int(f.station_id), delta, 0, 0, 0, 0,
+                              int(f.station_type), lat + 900000000, lon + 1800000000, semi, semi, 3601,
+                              alt + 100000, _ALTITUDE_UNAVAILABLE, 0, 0, 0, heading, heading_conf - 1, speed,
+                              speed_conf - 1, _DRIVE_INDEX[drive], length - 1, _NO_TRAILER, width - 1,
+                              accel + 160, 102, 2046, _CURVATURE_UNAVAILABLE, 0, _MODE_UNAVAILABLE,
+                              65533, _YAW_RATE_UNAVAILABLE))
     hf = {
-        'heading': {'headingValue': heading,
-                    'headingConfidence': to_etsi(f.heading_confidence_deg, 10, 1, 126, 127)},
-        'speed': {'speedValue': to_etsi(max(f.speed_mps, 0.0) if math.isfinite(f.speed_mps) else f.speed_mps,
-                                        100, 0, 16382, 16383),
-                  'speedConfidence': to_etsi(f.speed_confidence_mps, 100, 1, 126, 127)},
-        'driveDirection': f.drive_direction if f.drive_direction in ('forward', 'backward') else 'unavailable',
-        'vehicleLength': {'vehicleLengthValue': to_etsi(f.vehicle_length_m, 10, 1, 1022, 1023),
-                          'vehicleLengthConfidenceIndication': 'noTrailerPresent'},
-        'vehicleWidth': to_etsi(f.vehicle_width_m, 10, 1, 61, 62),
-        'longitudinalAcceleration': {
-            'longitudinalAccelerationValue': to_etsi(f.longitudinal_acceleration_mps2, 10, -160, 160, 161),
-            'longitudinalAccelerationConfidence': 102},
+        'heading': {'headingValue': heading, 'headingConfidence': heading_conf},
+        'speed': {'speedValue': speed, 'speedConfidence': speed_conf},
+        'driveDirection': drive,
+        'vehicleLength': {'vehicleLengthValue': length, 'vehicleLengthConfidenceIndication': 'noTrailerPresent'},
+        'vehicleWidth': width,
+        'longitudinalAcceleration': {'longitudinalAccelerationValue': accel,
+                                     'longitudinalAccelerationConfidence': 102},
         'curvature': {'curvatureValue': 1023, 'curvatureConfidence': 'unavailable'},
         'curvatureCalculationMode': 'unavailable',
         'yawRate': {'yawRateValue': 32767, 'yawRateConfidence': 'unavailable'},
@@ -127,12 +149,10 @@ def encode_cam(f: CamFields) -> bytes:
         'basicContainer': {
             'stationType': int(f.station_type),
             'referencePosition': {
-                'latitude': to_etsi(f.latitude_deg, 1e7, -900000000, 900000000, 900000001),
-                'longitude': to_etsi(f.longitude_deg, 1e7, -1800000000, 1800000000, 1800000001),
+                'latitude': lat, 'longitude': lon,
                 'positionConfidenceEllipse': {'semiMajorConfidence': semi, 'semiMinorConfidence': semi,
                                               'semiMajorOrientation': 3601},
-                'altitude': {'altitudeValue': to_etsi(f.altitude_m, 100, -100000, 800000, 800001),
-                             'altitudeConfidence': 'unavailable'},
+                'altitude': {'altitudeValue': alt, 'altitudeConfidence': 'unavailable'},
             },
         },
         'highFrequencyContainer': ('basicVehicleContainerHighFrequency', hf),
@@ -142,8 +162,18 @@ def encode_cam(f: CamFields) -> bytes:
             'vehicleRole': f.vehicle_role, 'exteriorLights': (0, 8), 'pathHistory': []})
     value = {'header': {'protocolVersion': PROTOCOL_VERSION, 'messageID': MESSAGE_ID_CAM,
                         'stationID': int(f.station_id)},
-             'cam': {'generationDeltaTime': int(f.generation_delta_time) % 65536, 'camParameters': params}}
+             'cam': {'generationDeltaTime': delta, 'camParameters': params}}
     return uper_encode(_CAM, value, 'CAM')
+
+
+def _write_common(raw: tuple[int, ...]) -> bytes:
+    """The bytes of a CAM of the common shape from the raw value of each field of _FIXED
+    (the value less its lower bound, an enumeration's index), padded to whole octets."""
+    n = 0
+    for width, value in zip(_FIXED, raw):
+        n = (n << width) | value
+    pad = -_FIXED_BITS % 8
+    return (n << pad).to_bytes((_FIXED_BITS + pad) // 8, 'big')
 
 
 _PARAMS = _CAM._cont['cam']._cont['camParameters']._cont
@@ -189,6 +219,14 @@ _FIXED = (8, 8, 32, 16,            # protocolVersion, messageID, stationID, gene
           9, 7, 11, 3,             # longitudinalAcceleration value, confidence; curvature value, confidence
           1, 2, 16, 4)             # curvatureCalculationMode extension bit, value; yawRate value, confidence
 _FIXED_BITS = sum(_FIXED)
+_HF = _PARAMS['highFrequencyContainer']._cont['basicVehicleContainerHighFrequency']._cont
+_ALTITUDE_UNAVAILABLE = _PARAMS['basicContainer']._cont['referencePosition']._cont['altitude'] \
+    ._cont['altitudeConfidence']._cont['unavailable']
+_DRIVE_INDEX = {name: _HF['driveDirection']._cont[name] for name in ('forward', 'backward', 'unavailable')}
+_NO_TRAILER = _HF['vehicleLength']._cont['vehicleLengthConfidenceIndication']._cont['noTrailerPresent']
+_CURVATURE_UNAVAILABLE = _HF['curvature']._cont['curvatureConfidence']._cont['unavailable']
+_MODE_UNAVAILABLE = _HF['curvatureCalculationMode']._cont['unavailable']
+_YAW_RATE_UNAVAILABLE = _HF['yawRate']._cont['yawRateConfidence']._cont['unavailable']
 # The largest valid raw value of each field (its range less one), where the width allows more.
 _FIXED_MAX = {9: 1800000001, 10: 3600000001, 13: 3601, 14: 900001, 19: 3601, 20: 126, 22: 126,
               23: 2, 24: 1022, 25: 4, 26: 61, 27: 321, 28: 102, 29: 2046, 32: 2, 33: 65533, 34: 8}

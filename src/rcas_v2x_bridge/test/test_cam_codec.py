@@ -206,3 +206,32 @@ def test_third_party_cams_are_read_directly():
         fast = _read_common(data)
         assert fast is not None, name
         assert _same(fast, _decode_any(data)), name
+
+
+def test_the_direct_writer_gives_pycrates_bytes():
+    """A CAM without a low-frequency container is written straight as its bits: the same
+    bytes as pycrate writes, for values across every field's range, NaN and out of range."""
+    from rcas_v2x_bridge.cam_codec import _encode
+
+    rng = random.Random(17)
+
+    def anything(low: float, high: float) -> float:
+        return rng.choice([math.nan, low - 1.0, high + 1.0, rng.uniform(low, high), rng.uniform(low, high)])
+
+    for _ in range(500):
+        f = CamFields(
+            station_id=rng.randrange(0, 1 << 32), station_type=rng.randrange(0, 256),
+            generation_delta_time=rng.randrange(0, 1 << 20),
+            latitude_deg=rng.uniform(-90.0, 90.0), longitude_deg=rng.uniform(-180.0, 180.0),
+            altitude_m=anything(-1000.0, 8000.0), position_confidence_m=anything(0.0, 41.0),
+            heading_deg=anything(-720.0, 720.0), heading_confidence_deg=anything(0.1, 12.7),
+            speed_mps=anything(-5.0, 164.0), speed_confidence_mps=anything(0.01, 1.27),
+            drive_direction=rng.choice(['forward', 'backward', 'unavailable', 'sideways']),
+            vehicle_length_m=anything(0.1, 102.3), vehicle_width_m=anything(0.1, 6.2),
+            longitudinal_acceleration_mps2=anything(-16.0, 16.0))
+        data = encode_cam(f)
+        assert data == _encode(f, by_pycrate=True), f
+        assert _same(decode_cam(data), _decode_any(data))
+    # with a low-frequency container pycrate writes it, and the reader reads it back
+    lf = encode_cam(tram_cam())
+    assert lf == _encode(tram_cam(), by_pycrate=True) and decode_cam(lf).vehicle_role == tram_cam().vehicle_role
