@@ -501,7 +501,7 @@ class TrackEstimator:
         point = self.map.point_at(track_id, s, direction)
         return Estimate(
             t=st.t, track_id=track_id, s_m=s, speed_mps=st.v, acceleration_mps2=st.a,
-            covariance=tuple(float(c) for c in np.asarray(st.P).ravel()),
+            covariance=tuple(np.asarray(st.P, dtype=float).ravel().tolist()),
             latitude_deg=point.latitude_deg, longitude_deg=point.longitude_deg,
             heading_deg=point.heading_deg, direction=direction, valid=not problems,
             status='; '.join(problems + notes), branch_probability=branch_probability,

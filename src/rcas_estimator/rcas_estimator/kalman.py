@@ -143,7 +143,7 @@ def update_scalar(state: FilterState, index: int, z: float, var: float) -> Filte
     P = state.P
     col = P[:, index]
     K = col / (col[index] + var)
-    return FilterState(state.t, state.x + K * (z - state.x[index]), P - np.outer(K, col))
+    return FilterState(state.t, state.x + K * (z - state.x[index]), P - K[:, None] * col)   # np.outer's values
 
 
 def step(state: FilterState, t: float, z: Measurement, config: FilterConfig) -> FilterState:
@@ -206,5 +206,5 @@ def update_fix(state: FilterState, z: float, var_white: float) -> FilterState:
     ph = P[:, S] + P[:, B]
     y, S_ = fix_innovation(state, z, var_white)
     K = ph / S_
-    P = P - np.outer(K, ph)
+    P = P - K[:, None] * ph   # np.outer's values
     return FilterState(state.t, state.x + K * y, 0.5 * (P + P.T))
