@@ -440,7 +440,8 @@ class TrackEstimator:
         if SPEED in values:
             cfg = replace(cfg, var_v=self._tacho_var(float(values[SPEED])))
         z = Measurement(s_meas, values.get(SPEED), accel)
-        self.state = self._bounded(kalman.step(self.state, t, z, cfg))
+        predicted = self._braked_to_a_stand(self.state, kalman.predict(self.state, t, cfg))
+        self.state = self._bounded(kalman.update(predicted, z, cfg))
         return 1
 
     _last_fix_t = -math.inf
@@ -455,6 +456,21 @@ class TrackEstimator:
         std = self.config.standstill_speed_std_mps
         var = self.config.filter.var_v
         return min(var, std * std) if still and std > 0.0 else var
+
+    def _braked_to_a_stand(self, before: FilterState, after: FilterState) -> FilterState:
+        """A brake stops a tram; it does not drive it backwards. Where the model's own
+        prediction takes a braking tram's speed through zero (v >= 0 before, < 0 after,
+        decelerating), the tram stands: v = 0, a = 0. Without this the filter carried the
+        braking on for the tachograph's half second: after a stop from 40 km/h the speed
+        went to -0.73 m/s, and the braking node refused it (a DEGRADED alert). A reversal
+        still shows, from the measurements: only the prediction is held."""
+        if not (before.x[kalman.V] >= 0.0 > after.x[kalman.V] and after.x[kalman.A] < 0.0):
+            return after
+        self.counters['braked to a stand (speed held at 0)'] += 1
+        x = after.x.copy()
+        x[kalman.V] = 0.0
+        x[kalman.A] = 0.0
+        return FilterState(after.t, x, after.P)
 
     def _bounded(self, st: FilterState) -> FilterState:
         """The state held within what a tram can do: |v| and |a| bounded (dead reckoning

@@ -203,7 +203,7 @@ class NetworkEstimator(TrackEstimator):
         tau_b, var_b = self.net.gnss_tau_s, self._bias_var()
         for h in self.hyps:
             d0 = h.state.s
-            h.state = kalman.predict_biased(h.state, t, cfg, tau_b, var_b)
+            h.state = self._braked_to_a_stand(h.state, kalman.predict_biased(h.state, t, cfg, tau_b, var_b))
             if self._one_way and self._wrong_way(h):
                 # evidence per metre driven, not per fix: standing still says nothing
                 h.log_w -= self.net.wrong_way_log_odds_per_m * abs(h.state.s - d0)

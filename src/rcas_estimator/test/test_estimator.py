@@ -155,3 +155,31 @@ def test_one_tachograph_zero_alone_is_not_a_standstill(depot):
         [var_v, var_v, var_v, var_v, 0.05 ** 2, 0.05 ** 2, var_v]
     with pytest.raises(EstimatorError, match='standstill_speed_std_mps'):
         EstimatorConfig(standstill_speed_std_mps=-0.1)
+
+
+@pytest.mark.parametrize('rule', ['single_track', 'multi_hypothesis'])
+def test_a_braking_tram_stops_it_does_not_reverse(depot, rule):
+    # From 11 m/s at 2.4 m/s2 to a stand at 75.2 m, as a warned driver brakes: the IMU
+    # reads the true deceleration until the stop, the tachograph 2 Hz. The model carried the
+    # braking on through zero until the tachograph's zeros came: -0.7 m/s in a closed loop,
+    # which the braking node refused.
+    import numpy as np
+
+    rng = np.random.default_rng(4)
+    est = make_estimator(depot, EstimatorConfig(standstill_speed_std_mps=0.05), rule)
+    t_stop = 11.0 / 2.4
+    after = []
+    for k in range(100):
+        t = 0.1 * k
+        tc = min(t, t_stop)
+        s, v = 50.0 + 11.0 * tc - 1.2 * tc * tc, max(11.0 - 2.4 * t, 0.0)
+        p = depot.point_at('depot_1', s + rng.normal(0.0, 1.0))
+        est.add_gnss(t, p.latitude_deg, p.longitude_deg)
+        est.add_accel(t, (-2.4 if t < t_stop else 0.0) + rng.normal(0.0, 0.1))
+        if k % 5 == 0:
+            est.add_speed(t, v and max(v + rng.normal(0.0, 0.2), 0.0))
+        est.process(t)
+        if t > t_stop - 0.5:
+            after.append(est.estimate(t).speed_mps)
+    assert min(after) > -0.2     # measured -0.03 (the network estimator without the stand: -0.75)
+    assert est.counters['braked to a stand (speed held at 0)'] >= 1
