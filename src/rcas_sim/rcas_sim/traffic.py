@@ -425,10 +425,13 @@ class Traffic:
 
     def _check_collisions(self) -> None:
         now: set[tuple[int, int]] = set()
+        behind: set[tuple[int, int]] = set()    # (i, j): tram i is clear behind tram j on its path
         for i in range(len(self.plans)):
             if not self.present(i):
                 continue
             gap, j, v_lead = self.ahead(i)
+            if j >= 0 and gap >= 0.0:
+                behind.add((i, j))
             if j >= 0 and gap < 0.0 and not any({a, b} == {i, j} for a, b, _, _ in now):
                 # the faster ran into the other (overlapping, each sees the other ahead)
                 a, b = (i, j) if self.motion[i].v >= v_lead else (j, i)
@@ -450,7 +453,11 @@ class Traffic:
             for x in range(len(group)):
                 for y in range(x + 1, len(group)):
                     (a, ta), (b, tb) = group[x], group[y]
-                    if ta != tb:
+                    # From two legs, but one clear behind the other on its path (the other's
+                    # rear ahead of its front): a follower, not a flank. Counted as a flank,
+                    # a tram drawing up 7 m behind one that had just taken the merge "collided"
+                    # at 7.7 m/s in both runs (city seed 1, 202.8 s), a miss no warning could prevent.
+                    if ta != tb and (a, b) not in behind and (b, a) not in behind:
                         now.add((min(a, b), max(a, b), 'flank', self.motion[a].v + self.motion[b].v))
         for a, b, kind, speed in now:
             if (min(a, b), max(a, b)) not in self._colliding:

@@ -153,3 +153,23 @@ def test_a_tram_entering_waits_until_its_start_is_clear(depot):
     assert not traffic.present(1) and traffic.collisions == []
     assert math.isinf(traffic.ahead(0)[0])
     assert TRAM_LENGTH_M > 10.0
+
+
+def test_a_follower_through_the_merge_is_no_flank_collision(net):
+    # The leader has just taken the merge from the straight leg (its rear still before the
+    # merge point, in the fouling zone); the follower, on the diverging leg, stands 7 m
+    # behind that rear along its path, then follows on sight: both are in the merge's zone,
+    # from two legs, and never touch.
+    a, b = merge_routes(net)
+    d_a, d_b = merges_on(net, a)[0][0], merges_on(net, b)[0][0]
+    plans = [TramPlan(1, a, d_a + 3.0, driver=DRIVER),
+             TramPlan(2, b, d_b + 3.0 - TRAM_LENGTH_M - 7.0, driver=DRIVER)]
+    traffic = Traffic(net, plans)
+    gap, j, _ = traffic.ahead(1)
+    assert j == 0 and gap == pytest.approx(7.0, abs=0.01)
+    least = gap
+    while traffic.t < 30.0:
+        traffic.advance()
+        least = min(least, traffic.ahead(1)[0])
+    assert traffic.collisions == [], traffic.collisions
+    assert traffic.motion[1].d > d_b + 20.0 and least > 0.5     # it did follow through the merge
