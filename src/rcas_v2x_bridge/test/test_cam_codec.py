@@ -235,3 +235,16 @@ def test_the_direct_writer_gives_pycrates_bytes():
     # with a low-frequency container pycrate writes it, and the reader reads it back
     lf = encode_cam(tram_cam())
     assert lf == _encode(tram_cam(), by_pycrate=True) and decode_cam(lf).vehicle_role == tram_cam().vehicle_role
+
+
+@pytest.mark.skipif(not VECTORS.exists(), reason=f'the V2X captures are not at {VECTORS}')
+def test_third_party_cams_written_again_by_the_direct_writer():
+    """The real captures' CAMs, read and written again without their low-frequency
+    container: the direct writer gives pycrate's bytes, and they read back to the fields."""
+    from rcas_v2x_bridge.cam_codec import _encode
+
+    for name, data in vectors().items():
+        f = dataclasses.replace(decode_cam(data), vehicle_role=None)
+        written = encode_cam(f)
+        assert written == _encode(f, by_pycrate=True), name
+        assert decode_cam(written) == f, name
