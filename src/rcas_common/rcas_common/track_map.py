@@ -607,17 +607,12 @@ class TrackMap:
     def project_on(self, track_id: str, x: float, y: float, s_lo: float = -math.inf,
                    s_hi: float = math.inf) -> Projection:
         """Projection onto one track, restricted to the stretch s_lo..s_hi."""
-        t = self._track(track_id)
-        if s_lo != s_lo or s_hi != s_hi:   # NaN: numpy's order of it, as before
-            first = int(self._seg_first[self._k[track_id]])
-            n = len(t.s)
-            i0 = min(max(int(t.s.searchsorted(s_lo, side='right')) - 1, 0), n - 2)
-            i1 = min(max(int(t.s.searchsorted(s_hi, side='left')), 1), n - 1)
-            return self._project(x, y, np.arange(first + i0, first + max(i1, i0 + 1)))
+        self._track(track_id)
         s, _, _, _, first = self._track_py[track_id]
         n = len(s)
+        # bisect as searchsorted, NaN included (sorted last: bisect_right gives n by itself)
         i0 = min(max(bisect_right(s, s_lo) - 1, 0), n - 2)
-        i1 = min(max(bisect_left(s, s_hi), 1), n - 1)
+        i1 = min(max(bisect_left(s, s_hi) if s_hi == s_hi else n, 1), n - 1)
         lo, hi = first + i0, first + max(i1, i0 + 1)
         if hi - lo > 24:
             return self._project(x, y, np.arange(lo, hi))
@@ -736,10 +731,7 @@ class TrackMap:
         t = self._track(track_id)
         s = min(max(s_m, 0.0), t.length_m)
         ss, xs, ys, _, _ = self._track_py[track_id]
-        if s != s:   # NaN: numpy's order of it, as before
-            i = min(max(int(t.s.searchsorted(s, side='right')) - 1, 0), len(ss) - 2)
-        else:
-            i = min(max(bisect_right(ss, s) - 1, 0), len(ss) - 2)
+        i = min(max(bisect_right(ss, s) - 1, 0), len(ss) - 2)   # NaN: n, as searchsorted
         s0, s1 = ss[i], ss[i + 1]
         u = (s - s0) / (s1 - s0)
         x0, y0, x1, y1 = xs[i], ys[i], xs[i + 1], ys[i + 1]
