@@ -34,7 +34,9 @@ from typing import Any
 import numpy as np
 
 from rcas_sim.metrics import Rate, Share, binomial_share, poisson_rate
-from rcas_sim.world import Faults, Hazards, TaskSpec, run_task
+from rcas_sim.chain import ChainConfig
+from rcas_sim.world import (Faults, Hazards, TaskSpec, last_moment_warned, run_task, same_course,
+                            stopping_of)
 
 CONFLICT_WINDOW_S = 60.0   # a warning this long before a conflict is its warning
 HAZARD_WINDOW_S = 60.0     # a hazard this long before an alert explains it
@@ -56,7 +58,7 @@ def run_pair(spec: TaskSpec) -> dict[str, Any]:
     """One task, both runs, scored: what a worker returns (plain values)."""
     track_map, lines = _network()
     without = run_task(track_map, lines, spec, system=False)
-    with_system = run_task(track_map, lines, spec, system=True, given=without.applied)
+    with_system = run_task(track_map, lines, spec, system=True, given=without.applied, pairs=without.conflicts)
     return score(spec, with_system, without)
 
 
@@ -76,14 +78,33 @@ def matched(c: dict[str, Any], with_system: Any) -> tuple[float, bool]:
     return (alerted[0].t if alerted else math.nan), collided
 
 
+def judged(c: dict[str, Any], with_system: Any, stopping_m) -> tuple[float, bool, float, str]:
+    """One conflict of the run without, in the run with the system: :func:`matched`'s two,
+    then the last moment its warning is judged by and the run it comes from. That is the run
+    without's, where the two trams were still where it had them when that moment came (or
+    when the warning did, if before); else the run with the system's own
+    (:func:`last_moment_warned`), where it kept their rows."""
+    t_w, collided = matched(c, with_system)
+    last = c['last_moment_s']
+    if c['kind'] != 'rear' or not math.isfinite(t_w) or collided or not with_system.paths:
+        return t_w, collided, last, 'without'
+    t_check = min(t_w, last) if math.isfinite(last) else t_w
+    if same_course(c, with_system.paths, t_check):
+        return t_w, collided, last, 'without'
+    last = last_moment_warned(with_system.paths.get(c['tram'], []), with_system.paths.get(c['other'], []),
+                              c['other'], t_w, stopping_m)
+    return t_w, collided, last, 'with'
+
+
 def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
     """The task's conflicts matched with the run with the system, its alerts classified."""
     hazards = with_system.hazards
+    stopping_m = stopping_of(ChainConfig.from_file())
     conflicts = []
     for c in without.conflicts:
-        t_w, collided = matched(c, with_system)
+        t_w, collided, last, judged_on = judged(c, with_system, stopping_m)
         alerted = math.isfinite(t_w)
-        lead = c['last_moment_s'] - t_w if c['kind'] == 'rear' else math.nan
+        lead = last - t_w if c['kind'] == 'rear' else math.nan
         causes = (_hazards_of(hazards, c['tram'], c['t'] - spec.hazards.inattentive_s - 10.0, c['t'])
                   + _hazards_of(hazards, c['other'], c['t'] - HAZARD_WINDOW_S, c['t']))
         cls = next((h for h in HAZARDS if h in causes), 'traffic')
@@ -94,7 +115,7 @@ def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
                    else 'late' if math.isfinite(lead) and lead < 0.0 else 'in time')
         conflicts.append(dict(seed=spec.seed, t=c['t'], tram=c['tram'], other=c['other'], kind=c['kind'],
                               scenario=cls, junction=c['junction'], speed_mps=c['speed_mps'],
-                              warned_at=t_w, last_moment=c['last_moment_s'], lead_s=lead,
+                              warned_at=t_w, last_moment=last, lead_s=lead, judged_on=judged_on,
                               collided=collided, outcome=outcome, missed=outcome in ('collided', 'late')))
     alerts = []
     for e in with_system.warnings + with_system.cautions:

@@ -21,8 +21,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rcas_sim.assess import matched
-from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task
+from rcas_sim.assess import judged
+from rcas_sim.chain import ChainConfig
+from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task, stopping_of
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,7 @@ class Explanation:
     warned_at_s: float       # the first WARNING of the tram within the window before (nan: none)
     collided: bool           # with the system
     rows: tuple[WatchRow, ...]
+    judged_on: str = 'without'   # the run the last moment comes from (assess.judged)
 
     @property
     def lead_s(self) -> float:
@@ -62,10 +64,12 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
                          + (f' at or after {t - 1.0:.1f} s' if t is not None else ''))
     c = found[0]
     watch: dict[int, list[WatchRow]] = {tram: []}
-    with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 1.0, watch=watch)
-    warned_at, collided = matched(c, with_system)     # as the sweep's conflicts.csv has it
-    rows = tuple(r for r in watch[tram] if r.t >= c['t'] - window_s)
-    return Explanation(spec, tram, c['other'], c['t'], c['kind'], c['last_moment_s'], warned_at, collided, rows)
+    with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 15.0, watch=watch,
+                           pairs=[c])   # (15 s: where the tram ahead is when mine would stand)
+    # as the sweep's conflicts.csv has it
+    warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(ChainConfig.from_file()))
+    rows = tuple(r for r in watch[tram] if c['t'] - window_s <= r.t < c['t'] + 1.0 - 1e-6)
+    return Explanation(spec, tram, c['other'], c['t'], c['kind'], last, warned_at, collided, rows, judged_on)
 
 
 def _f(x: float, digits: int = 1) -> str:
@@ -85,7 +89,9 @@ def table(e: Explanation, every_s: float = 0.5) -> str:
     the last moment and of the first warning)."""
     head = (f'seed {e.spec.seed}: tram {e.tram} ran into {e.other} ({e.kind}) at {e.t:.1f} s without the system; '
             f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
-            f'{"collided" if e.collided else "no collision"} with it')
+            f'{"collided" if e.collided else "no collision"} with it'
+            + ('; the last moment is the run with the system\'s (the trams were elsewhere in it)'
+               if e.judged_on == 'with' else ''))
     lines = [head, '| t | v | a | gap | attends | est track | est v | est a | p | σ_s | CAM age | level | '
                    'judged gap | margin | d_br | reaction | d_s+widen | status | ahead on | its est | its CAM on (off mine) | '
                    'judged tram: v, a (its CAM v, a, age) |',

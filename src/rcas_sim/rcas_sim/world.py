@@ -176,6 +176,9 @@ class TaskResult:
     cams_heard: int = 0
     opportunities: dict[str, int] = field(default_factory=dict)
     applied: list[tuple[float, int, str, float]] = field(default_factory=list)   # hazards at opportunities
+    # run with the system, for the trams of the run without's conflicts: (t, d, v, gap, tram
+    # ahead) of every tick (to judge a conflict on this run's own truth where the two differ)
+    paths: dict[int, list[tuple[float, float, float, float, int]]] = field(default_factory=dict)
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
@@ -275,10 +278,66 @@ def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopp
     return math.nan
 
 
+def stopping_of(config: ChainConfig):
+    """The braking model's stopping distance at v (the decision's d_br), as a function of v."""
+    def stopping_m(v: float) -> float:
+        return chain_braking(config, round(v, 1))[0] if v > 0.05 else 0.0
+    return stopping_m
+
+
+def same_course(without: dict, paths: dict[int, list], t: float, tolerance_m: float = 0.5) -> bool:
+    """Whether a conflict's two trams were where the run without had them at ``t`` in the run
+    with the system (``paths``: its rows of them), so that the run without's last moment holds
+    for it. Both runs are the same until the first warning is obeyed, but a warning elsewhere
+    may have sent the tram ahead on earlier or later (seed 27's 228.0 s: the tram ahead stood
+    33 m further on, at its next stop)."""
+    key = round(t, 1)
+    for station, d_of in ((without['tram'], without['d_tram']), (without['other'], without['d_other'])):
+        d_w = next((d for t_, d, *_ in paths.get(station, ()) if round(t_, 1) == key), None)
+        if key not in d_of or d_w is None or abs(d_w - d_of[key]) > tolerance_m:
+            return False
+    return True
+
+
+def last_moment_warned(rows_i: list, rows_j: list, j: int, t_w: float, stopping_m,
+                       reaction_time_s: float = REACTION_TIME_S) -> float:
+    """The latest moment up to his warning at ``t_w`` that tram i's driver, warned then, would
+    still have stopped short of tram j, on the run with the system (``rows_i``, ``rows_j``:
+    its rows of both, ``j``: tram j's station id). What a warning changed
+    is left out: a reaction time reaching past ``t_w`` goes on at the speed and acceleration
+    of ``t_w``; tram j is where it was when tram i would have stood. NaN when j was never
+    ahead of it up to ``t_w``."""
+    at = {round(t, 1): (d, v) for t, d, v, _, _ in rows_i}
+    d_j = {round(t, 1): d for t, d, *_ in rows_j}
+    key_w = round(t_w, 1)
+    if key_w not in at or not d_j:
+        return math.nan
+    d_w, v_w = at[key_w]
+    before = at.get(round(t_w - DT_S, 1))
+    a_w = (v_w - before[1]) / DT_S if before is not None else 0.0
+    t_end = max(d_j)
+    for t, d, _, gap, ahead in reversed(rows_i):
+        key = round(t, 1)
+        if t > t_w + 1e-9 or ahead != j or key not in d_j or not math.isfinite(gap):
+            continue
+        key_r = round(t + reaction_time_s, 1)
+        if key_r <= key_w and key_r in at:
+            d_r, v_r = at[key_r]
+        else:
+            tau = key_r - key_w
+            v_r = max(v_w + a_w * tau, 0.0)
+            d_r = d_w + 0.5 * (v_w + v_r) * tau
+        t_stop = key_r + 2.0 * stopping_m(v_r) / max(v_r, 0.1)
+        d_j_stop = d_j.get(round(min(t_stop, t_end), 1), d_j[key])
+        if gap + (d_j_stop - d_j[key]) - (d_r - d) >= stopping_m(v_r):
+            return float(t)
+    return math.nan
+
+
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
              system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
              trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None,
-             watch: dict[int, list[WatchRow]] | None = None) -> TaskResult:
+             watch: dict[int, list[WatchRow]] | None = None, pairs: list[dict] | None = None) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
@@ -286,7 +345,9 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     so both meet the same hazards however the warnings change the traffic afterwards.
     With ``trace``, every tram's ticks are appended to it (station id: rows); ``until_s``
     ends the run early (to look at one moment: the draws are those of the whole task);
-    ``watch`` (station id: rows) records those trams' truth, estimate and decision per tick."""
+    ``watch`` (station id: rows) records those trams' truth, estimate and decision per tick;
+    ``pairs`` (the run without's conflicts) has the run with the system keep its rows of their
+    trams (:attr:`TaskResult.paths`)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -298,9 +359,7 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     if config.estimator.running_side != spec.running_side:
         config = replace(config, estimator=replace(config.estimator, running_side=spec.running_side))
 
-    def stopping_m(v: float) -> float:
-        """The braking model's stopping distance at v (the decision's d_br)."""
-        return chain_braking(config, round(v, 1))[0] if v > 0.05 else 0.0
+    stopping_m = stopping_of(config)
     channel = Channel(track_map, np.random.default_rng([spec.seed, 3]))
     chains: dict[int, TramChain] = {}
     sensors: dict[int, TramSensors] = {}
@@ -317,6 +376,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     followed: set[int] = set()
     at_red: set[int] = set()
     h_rng = np.random.default_rng([spec.seed, 5])
+    followers = {c['tram'] for c in pairs or ()}
+    kept = {index_of[x] for c in pairs or () for x in (c['tram'], c['other']) if x in index_of}
 
     def opportunity(kind: str, i: int, share: float) -> None:
         out.opportunities[kind] = out.opportunities.get(kind, 0) + 1
@@ -439,20 +500,30 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                         t, sid[i], 'warning' if d.level == LEVEL_WARNING else 'caution',
                         sid[j] if j >= 0 else 0, gap, d.status, node, extra))
                 level[i] = d.level
+        for i in kept:
+            if traffic.present(i):
+                gap, j, _ = traffic.ahead(i) if sid[i] in followers else (math.nan, -1, 0.0)
+                m = traffic.motion[i]
+                out.paths.setdefault(sid[i], []).append((t, m.d, m.v, gap, sid[j] if j >= 0 else 0))
         if not system:
             followed_now = set()
             for i in present:
                 gap, j, v_lead = traffic.ahead(i)
                 m = traffic.motion[i]
                 history.setdefault(i, deque(maxlen=int(HISTORY_S / DT_S))).append((t, m.d, m.v, gap, j))
-                if not scored or m.crashed:
+                if m.crashed:
                     continue
+                # An opportunity is its onset. The states are kept in the warm-up too: one
+                # under way when scoring begins is none (drawn then, an inattentive driver 60 m
+                # behind a standing tram was warned 0.8 s after scoring began and 0.2 s after
+                # his last moment, seed 14's 34.0 s).
                 h = spec.hazards
                 # drawing up behind a slower tram
                 if m.v > 5.0 and v_lead < m.v - 3.0 and gap < 150.0:
                     if i not in approaching:
                         approaching.add(i)
-                        opportunity('inattentive', i, h.inattentive_per_approach)
+                        if scored:
+                            opportunity('inattentive', i, h.inattentive_per_approach)
                 elif gap > 200.0 or m.v < 1.0:
                     approaching.discard(i)
                 # followed closely at speed: the one ahead
@@ -460,13 +531,15 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                     followed_now.add(j)
                     if j not in followed:
                         followed.add(j)
-                        opportunity('sudden_stop', j, h.sudden_stop_per_followed)
+                        if scored:
+                            opportunity('sudden_stop', j, h.sudden_stop_per_followed)
                 # at a red signal
                 signal = traffic.signal_ahead(i)
                 if signal is not None and signal - m.d < 100.0 and m.v > 3.0:
                     if i not in at_red:
                         at_red.add(i)
-                        opportunity('runs_signal', i, h.runs_signal_per_red)
+                        if scored:
+                            opportunity('runs_signal', i, h.runs_signal_per_red)
                 elif signal is None:
                     at_red.discard(i)
             followed &= followed_now
@@ -481,7 +554,9 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                 out.conflicts.append(dict(t=c.t, tram=sid[c.a], other=sid[c.b], kind=c.kind,
                                           speed_mps=c.speed_mps, junction=e.junction,
                                           last_moment_s=last_moment(history, c.a, c.b, traffic.motion[c.b].d,
-                                                                    stopping_m)))
+                                                                    stopping_m),
+                                          d_tram={round(r[0], 1): r[1] for r in history.get(c.a, ())},
+                                          d_other={round(r[0], 1): r[1] for r in history.get(c.b, ())}))
         k += 1
     out.wall_s = time.perf_counter() - t_wall
     out.cpu_s = time.process_time() - t_cpu

@@ -62,3 +62,61 @@ def test_the_last_moment_lets_a_braking_under_way_go_on_for_the_reaction_time():
     # braking at 1 m/s2 for a stop that is too short: u = t + 1 with 45 - 10 u + u^2 / 2 >=
     # (10 - u)^2 / 4, so u <= 10 - sqrt(20), t <= 4.53 (at constant speed for t_r: 3.1)
     assert run(45.0, 1.0) == pytest.approx(4.5)
+
+
+def test_an_approach_under_way_when_scoring_begins_is_no_opportunity(ostrava):
+    # Every approach an opportunity (share 1), an inattention that changes nothing (0 s): the
+    # traffic is the same whatever the warm-up, and the opportunities drawn after a warm-up
+    # are the approaches that begin after it, not those under way when it ends.
+    track_map, lines = ostrava
+    hazards = Hazards(inattentive_per_approach=1.0, inattentive_s=0.0, sudden_stop_per_followed=0.0,
+                      runs_signal_per_red=0.0)
+
+    def onsets(warmup_s: float) -> list[tuple[float, int]]:
+        spec = TaskSpec(seed=4, duration_s=80.0, warmup_s=warmup_s, hazards=hazards)
+        run = run_task(track_map, lines, spec, system=False)
+        return [(t, i) for t, i, kind, _ in run.applied if kind == 'inattentive']
+
+    every = onsets(0.0)
+    after = [x for x in every if x[0] > 40.0]
+    assert len(after) >= 3, every
+    # (before the fix: the trams approaching at 40 s were drawn at 40.1 s as well)
+    assert onsets(40.0) == after
+
+
+def test_a_warned_run_is_judged_without_what_the_warning_changed():
+    from rcas_sim.world import last_moment_warned, same_course
+
+    def rows(t_w: float, rear_m: float = 85.0) -> tuple[list, list]:
+        """At 10 m/s towards a tram standing with its rear at rear_m; warned at t_w and
+        braking at once at 4 m/s2 (faster than any reaction: what the warning changed)."""
+        mine, its, d, v = [], [], 0.0, 10.0
+        for k in range(150):
+            t = round(k * 0.1, 1)
+            mine.append((t, d, v, rear_m - d, 7))
+            its.append((t, rear_m + 15.0, 0.0, float('nan'), 0))
+            if t >= t_w:
+                v = max(v - 0.4, 0.0)
+            d += v * 0.1
+        return mine, its
+
+    def stopping(v: float) -> float:
+        return v * v / 4.0
+    # as the run without has it (test above): 85 - 10 t - 10 >= 25 until t = 5.0
+    assert last_moment_warned(*rows(6.0), 7, 6.0, stopping) == pytest.approx(5.0)
+    # warned in time: its own moment; a reaction reaching past it goes on at 10 m/s
+    assert last_moment_warned(*rows(4.0), 7, 4.0, stopping) == pytest.approx(4.0)
+    assert last_moment_warned(*rows(5.5), 7, 5.5, stopping) == pytest.approx(5.0)
+    # the tram ahead moving on: it is where it was when mine would have stood
+    mine, its = rows(9.0)
+    its = [(t, d + 5.0 * t, 5.0, g, a) for t, d, _, g, a in its]
+    # 85 + 5 (t_stop - t) - 10 - 10 t >= 25, t_stop = t + 1 + 5: t <= 8.0
+    assert last_moment_warned(mine, its, 7, 9.0, stopping) == pytest.approx(8.0)
+    # never behind it: nan
+    assert last_moment_warned([(t, d, v, g, 3) for t, d, v, g, _ in mine], its, 7, 9.0, stopping) != \
+        last_moment_warned(mine, its, 7, 9.0, stopping)
+    # the same course: both trams where the run without had them, to half a metre
+    without = dict(tram=1, other=2, d_tram={5.0: 50.0}, d_other={5.0: 100.0})
+    assert same_course(without, {1: [(5.0, 50.2, 0, 0, 0)], 2: [(5.0, 100.0, 0, 0, 0)]}, 5.0)
+    assert not same_course(without, {1: [(5.0, 50.0, 0, 0, 0)], 2: [(5.0, 133.0, 0, 0, 0)]}, 5.0)
+    assert not same_course(without, {1: [(5.0, 50.0, 0, 0, 0)]}, 5.0)
