@@ -167,17 +167,54 @@ def _bar(done: int, total: int, hours: float, started: float) -> str:
     return f'[{"#" * filled}{"." * (width - filled)}] {done}/{total} tasks, {hours:.1f} tram-h {eta}'
 
 
+CODE_PACKAGES = ('rcas_common', 'rcas_estimator', 'rcas_braking', 'rcas_collision', 'rcas_v2x_bridge', 'rcas_sim')
+
+
+@lru_cache(maxsize=1)
+def code_digest() -> str:
+    """What a task's result depends on besides its spec: the source of the chain's and the
+    simulation's packages (as imported, from src/ or install/ alike) and the tram's
+    configuration. A sweep resumed later (another session) reuses a task only when this is
+    the same, so that one table never mixes two versions of the code."""
+    import hashlib
+    import importlib
+
+    h = hashlib.sha256()
+    for name in CODE_PACKAGES:
+        root = Path(importlib.import_module(name).__file__).parent
+        for f in sorted(root.rglob('*.py')):
+            h.update(f'{name}/{f.relative_to(root)}'.encode())
+            h.update(f.read_bytes())
+    from rcas_sim.chain import ChainConfig
+
+    h.update(repr(ChainConfig.from_file()).encode())
+    return h.hexdigest()[:12]
+
+
+def _reusable(path: Path, spec: TaskSpec) -> bool:
+    if not path.exists():
+        return False
+    try:
+        done = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return done.get('code') == code_digest() and done.get('spec') == json.loads(json.dumps(asdict(spec)))
+
+
 def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | None = None,
         quiet: bool = False) -> list[dict[str, Any]]:
-    """Run the tasks not yet done (their files), on Dask; every result, in seed order."""
+    """Run the tasks not yet done (their files, by this code and of this spec), on Dask;
+    every result, in seed order."""
     from distributed import Client, LocalCluster, as_completed
 
     tasks = out / 'tasks'
     tasks.mkdir(parents=True, exist_ok=True)
     done = {s.seed: tasks / f'task_{s.seed}.json' for s in specs}
-    todo = [s for s in specs if not done[s.seed].exists()]
+    todo = [s for s in specs if not _reusable(done[s.seed], s)]
+    stale = sum(done[s.seed].exists() for s in todo)
     if not quiet:
-        print(f'{len(specs)} tasks, {len(specs) - len(todo)} already done in {tasks}', flush=True)
+        print(f'{len(specs)} tasks, {len(specs) - len(todo)} already done in {tasks} (code {code_digest()})'
+              + (f'; {stale} done by other code or of another spec are run again' if stale else ''), flush=True)
     if todo:
         cluster = None if scheduler else LocalCluster(n_workers=workers, threads_per_worker=1,
                                                       processes=True, dashboard_address=None)
@@ -189,7 +226,7 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
             futures = client.map(module.run_pair, todo, pure=False)
             started, n, hours = time.monotonic(), len(specs) - len(todo), 0.0
             for fut in as_completed(futures):
-                result = fut.result()
+                result = dict(fut.result(), code=code_digest())
                 path = done[result['spec']['seed']]
                 tmp = path.with_suffix('.tmp')
                 tmp.write_text(json.dumps(result))
@@ -224,6 +261,7 @@ class Summary:
     by_scenario: dict[str, dict[str, Any]] = field(default_factory=dict)
     by_junction: dict[int, dict[str, Any]] = field(default_factory=dict)
     diverged: int = 0     # conflicts that did not arise with the system (not in ``conflicts``)
+    codes: tuple[str, ...] = ()   # the code digests the tasks were run by (one, unless merged by hand)
 
 
 def summarize(rows: list[dict[str, Any]]) -> Summary:
@@ -258,7 +296,7 @@ def summarize(rows: list[dict[str, Any]]) -> Summary:
         poisson_rate(sum(a['cause'] == 'nuisance' and a['level'] == 'caution' for a in alerts), hours),
         poisson_rate(sum(a['level'] == 'warning' for a in alerts), hours),
         binomial_share(sum(r['degraded'] for r in rows), sum(r['decisions'] for r in rows)),
-        leads, by_scenario, by_junction, diverged)
+        leads, by_scenario, by_junction, diverged, tuple(sorted({r.get('code', '') for r in rows})))
 
 
 def table(s: Summary) -> str:
@@ -268,7 +306,8 @@ def table(s: Summary) -> str:
     q = np.percentile(s.leads_s, [5, 50, 95]) if s.leads_s else [math.nan] * 3
     lines = [
         f'{s.tasks} tasks, {s.tram_hours:.1f} tram-hours, {s.cpu_s:.0f} s of CPU '
-        f'({s.tram_hours / max(s.cpu_s, 1e-9):.4f} tram-hours per core-second)',
+        f'({s.tram_hours / max(s.cpu_s, 1e-9):.4f} tram-hours per core-second), code '
+        + ', '.join(c or 'unrecorded' for c in s.codes),
         '| metric | value [95 % interval] |', '|---|---|',
         f'| conflicts (collisions without the system) | {s.conflicts}, and {s.diverged} that did not arise '
         'with it (neither warned nor collided) |',

@@ -30,6 +30,15 @@ def test_a_small_sweep_on_dask_resumes_and_reports(tmp_path):
     stamp = (tmp_path / 'tasks' / 'task_11.json').stat().st_mtime_ns
     again = assess.run(specs, tmp_path, workers=1, quiet=True)
     assert again == rows and (tmp_path / 'tasks' / 'task_11.json').stat().st_mtime_ns == stamp
+    assert {r['code'] for r in rows} == {assess.code_digest()} and len(assess.code_digest()) == 12
+    # a task done by other code (a sweep resumed after a change) is run again, the rest kept
+    other = tmp_path / 'tasks' / 'task_12.json'
+    other.write_text(other.read_text().replace(assess.code_digest(), 'a-change'))
+    def results(rs: list[dict]) -> list[dict]:
+        return [{k: v for k, v in r.items() if k not in ('cpu_s', 'wall_s')} for r in rs]
+    assert results(assess.run(specs, tmp_path, workers=1, quiet=True)) == results(rows)
+    assert (tmp_path / 'tasks' / 'task_11.json').stat().st_mtime_ns == stamp
+    assert assess.code_digest() in other.read_text()
     s = assess.summarize(rows)
     assert s.tram_hours == pytest.approx(sum(r['tram_hours'] for r in rows))
     assert 0.2 < s.tram_hours < 0.6
@@ -37,6 +46,7 @@ def test_a_small_sweep_on_dask_resumes_and_reports(tmp_path):
     assert s.warnings_all.count == sum(a['level'] == 'warning' for r in rows for a in r['alerts'])
     assessed = assess.table(s)
     assert 'missed warnings' in assessed and 'tram-hours per core-second' in assessed
+    assert f'code {assess.code_digest()}' in assessed
     assess.write_csv(rows, tmp_path)
     with (tmp_path / 'tasks.csv').open() as f:
         assert [int(r['seed']) for r in csv.DictReader(f)] == [11, 12]
