@@ -25,7 +25,6 @@ import json
 import math
 import sys
 import time
-from collections import Counter
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -34,110 +33,8 @@ from typing import Any
 import numpy as np
 
 from rcas_sim.metrics import Rate, Share, binomial_share, poisson_rate
-from rcas_sim.chain import ChainConfig
-from rcas_sim.world import (Faults, Hazards, TaskSpec, last_moment_warned, run_task, same_course,
-                            stopping_of)
-
-CONFLICT_WINDOW_S = 60.0   # a warning this long before a conflict is its warning
-HAZARD_WINDOW_S = 60.0     # a hazard this long before an alert explains it
-HAZARDS = ('sudden_stop', 'inattentive', 'runs_signal')
-
-
-@lru_cache(maxsize=1)
-def _network() -> tuple[Any, list]:
-    """The map and its lines, once per worker process."""
-    from rcas_common.paths import ostrava_map_path
-    from rcas_common.track_map import load_map
-    from rcas_sim.lines import city_lines
-
-    track_map = load_map(ostrava_map_path())
-    return track_map, city_lines(track_map)
-
-
-def run_pair(spec: TaskSpec) -> dict[str, Any]:
-    """One task, both runs, scored: what a worker returns (plain values)."""
-    track_map, lines = _network()
-    without = run_task(track_map, lines, spec, system=False)
-    with_system = run_task(track_map, lines, spec, system=True, given=without.applied, pairs=without.conflicts)
-    return score(spec, with_system, without)
-
-
-def _hazards_of(hazards: list, station: int, t0: float, t1: float) -> list[str]:
-    return [h.kind for h in hazards if h.tram == station and t0 <= h.t <= t1 and h.kind in HAZARDS]
-
-
-def matched(c: dict[str, Any], with_system: Any) -> tuple[float, bool]:
-    """One conflict of the run without, in the run with the system: the time of its first
-    WARNING (to the tram that ran in, or to either tram of a flank conflict; nan: none)
-    and whether the same two trams collided."""
-    pair = {c['tram'], c['other']}
-    alerted = [w for w in with_system.warnings if c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5
-               and (w.tram == c['tram'] or (c['kind'] == 'flank' and w.tram == c['other']))]
-    collided = any({e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S
-                   for e in with_system.collisions)
-    return (alerted[0].t if alerted else math.nan), collided
-
-
-def judged(c: dict[str, Any], with_system: Any, stopping_m) -> tuple[float, bool, float, str]:
-    """One conflict of the run without, in the run with the system: :func:`matched`'s two,
-    then the last moment its warning is judged by and the run it comes from. That is the run
-    without's, where the two trams were still where it had them when that moment came (or
-    when the warning did, if before); else the run with the system's own
-    (:func:`last_moment_warned`), where it kept their rows."""
-    t_w, collided = matched(c, with_system)
-    last = c['last_moment_s']
-    if c['kind'] != 'rear' or not math.isfinite(t_w) or collided or not with_system.paths:
-        return t_w, collided, last, 'without'
-    t_check = min(t_w, last) if math.isfinite(last) else t_w
-    if same_course(c, with_system.paths, t_check):
-        return t_w, collided, last, 'without'
-    last = last_moment_warned(with_system.paths.get(c['tram'], []), with_system.paths.get(c['other'], []),
-                              c['other'], t_w, stopping_m)
-    return t_w, collided, last, 'with'
-
-
-def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
-    """The task's conflicts matched with the run with the system, its alerts classified."""
-    hazards = with_system.hazards
-    stopping_m = stopping_of(ChainConfig.from_file())
-    conflicts = []
-    for c in without.conflicts:
-        t_w, collided, last, judged_on = judged(c, with_system, stopping_m)
-        alerted = math.isfinite(t_w)
-        lead = last - t_w if c['kind'] == 'rear' else math.nan
-        causes = (_hazards_of(hazards, c['tram'], c['t'] - spec.hazards.inattentive_s - 10.0, c['t'])
-                  + _hazards_of(hazards, c['other'], c['t'] - HAZARD_WINDOW_S, c['t']))
-        cls = next((h for h in HAZARDS if h in causes), 'traffic')
-        # With the system the traffic may have gone otherwise before the hazard came to a
-        # head (a warned driver ahead braked, say): neither warned nor collided, the
-        # conflict did not arise, and says nothing of a warning either way.
-        outcome = ('collided' if collided else 'diverged' if not alerted
-                   else 'late' if math.isfinite(lead) and lead < 0.0 else 'in time')
-        conflicts.append(dict(seed=spec.seed, t=c['t'], tram=c['tram'], other=c['other'], kind=c['kind'],
-                              scenario=cls, junction=c['junction'], speed_mps=c['speed_mps'],
-                              warned_at=t_w, last_moment=last, lead_s=lead, judged_on=judged_on,
-                              collided=collided, outcome=outcome, missed=outcome in ('collided', 'late')))
-    alerts = []
-    for e in with_system.warnings + with_system.cautions:
-        in_conflict = any(e.tram in (c['tram'], c['other']) and e.t - 5.0 <= c['t'] <= e.t + CONFLICT_WINDOW_S
-                          for c in without.conflicts)
-        near_hazard = bool(_hazards_of(hazards, e.tram, e.t - HAZARD_WINDOW_S, e.t)
-                           or (e.other and _hazards_of(hazards, e.other, e.t - HAZARD_WINDOW_S, e.t))
-                           or _hazards_of(hazards, e.tram, e.t - spec.hazards.inattentive_s, e.t))
-        alerts.append(dict(seed=spec.seed, t=e.t, tram=e.tram, level=e.kind, other=e.other, gap_m=e.value,
-                           status=e.detail, junction=e.junction,
-                           cause='conflict' if in_conflict else 'hazard' if near_hazard else 'nuisance',
-                           **e.extra))
-    return dict(
-        spec=asdict(spec), tram_hours=with_system.tram_hours, decisions=with_system.decisions,
-        degraded=with_system.degraded, cams_sent=with_system.cams_sent, cams_heard=with_system.cams_heard,
-        collisions_with=len(with_system.collisions), collisions_without=len(without.collisions_without),
-        hazards=dict(Counter(h.kind for h in hazards)), opportunities=without.opportunities,
-        conflicts=conflicts, alerts=alerts,
-        junction_decisions={str(k): v for k, v in with_system.junction_decisions.items()},
-        junction_degraded={str(k): v for k, v in with_system.junction_degraded.items()},
-        cpu_s=with_system.cpu_s + without.cpu_s, wall_s=with_system.wall_s + without.wall_s)
-
+from rcas_sim.scoring import HAZARDS, _network
+from rcas_sim.world import Faults, Hazards, TaskSpec
 
 # -- planning and running ----------------------------------------------------------------
 
@@ -168,13 +65,15 @@ def _bar(done: int, total: int, hours: float, started: float) -> str:
 
 
 CODE_PACKAGES = ('rcas_common', 'rcas_estimator', 'rcas_braking', 'rcas_collision', 'rcas_v2x_bridge', 'rcas_sim')
+PRESENTATION = ('assess.py', 'report.py', 'explain.py', 'metrics.py')   # the sweep, not its tasks
 
 
 @lru_cache(maxsize=1)
 def code_digest() -> str:
     """What a task's result depends on besides its spec: the source of the chain's and the
-    simulation's packages (as imported, from src/ or install/ alike) and the tram's
-    configuration. A sweep resumed later (another session) reuses a task only when this is
+    simulation's packages (as imported, from src/ or install/ alike; not the sweep's own
+    modules, so the table and report of a finished sweep can be made again by newer ones)
+    and the tram's configuration. A sweep resumed later (another session) reuses a task only when this is
     the same, so that one table never mixes two versions of the code."""
     import hashlib
     import importlib
@@ -183,6 +82,8 @@ def code_digest() -> str:
     for name in CODE_PACKAGES:
         root = Path(importlib.import_module(name).__file__).parent
         for f in sorted(root.rglob('*.py')):
+            if name == 'rcas_sim' and f.name in PRESENTATION:
+                continue
             h.update(f'{name}/{f.relative_to(root)}'.encode())
             h.update(f.read_bytes())
     from rcas_sim.chain import ChainConfig
@@ -221,9 +122,9 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
         with Client(scheduler or cluster) as client:
             # by its module's name (run as __main__, a function would be pickled by value and
             # a scheduler started by hand could not read it)
-            from rcas_sim import assess as module
+            from rcas_sim import scoring
 
-            futures = client.map(module.run_pair, todo, pure=False)
+            futures = client.map(scoring.run_pair, todo, pure=False)
             started, n, hours = time.monotonic(), len(specs) - len(todo), 0.0
             for fut in as_completed(futures):
                 result = dict(fut.result(), code=code_digest())
@@ -268,13 +169,15 @@ def summarize(rows: list[dict[str, Any]]) -> Summary:
     hours = sum(r['tram_hours'] for r in rows)
     conflicts = [c for r in rows for c in r['conflicts']]
     alerts = [a for r in rows for a in r['alerts']]
-    leads = sorted(c['lead_s'] for c in conflicts if c['lead_s'] is not None and math.isfinite(c['lead_s']))
+    # a lead judged on the run with the system is known only up to its warning (at most 0)
+    leads = sorted(c['lead_s'] for c in conflicts if c['lead_s'] is not None and math.isfinite(c['lead_s'])
+                   and c.get('judged_on', 'without') == 'without')
     by_scenario: dict[str, dict[str, Any]] = {}
     diverged = sum(c['outcome'] == 'diverged' for c in conflicts)
     conflicts = [c for c in conflicts if c['outcome'] != 'diverged']
     for name in HAZARDS + ('traffic',):
         cs = [c for c in conflicts if c['scenario'] == name]
-        ls = [c['lead_s'] for c in cs if math.isfinite(c['lead_s'])]
+        ls = [c['lead_s'] for c in cs if math.isfinite(c['lead_s']) and c.get('judged_on', 'without') == 'without']
         by_scenario[name] = dict(conflicts=len(cs), missed=binomial_share(sum(c['missed'] for c in cs), len(cs)),
                                  lead_median_s=float(np.median(ls)) if ls else math.nan,
                                  hazards=sum(r['hazards'].get(name, 0) for r in rows))

@@ -21,7 +21,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rcas_sim.assess import judged
+from rcas_sim.scoring import judged
 from rcas_sim.chain import ChainConfig
 from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task, stopping_of
 
@@ -37,7 +37,7 @@ class Explanation:
     warned_at_s: float       # the first WARNING of the tram within the window before (nan: none)
     collided: bool           # with the system
     rows: tuple[WatchRow, ...]
-    judged_on: str = 'without'   # the run the last moment comes from (assess.judged)
+    judged_on: str = 'without'   # the run the last moment comes from (scoring.judged)
 
     @property
     def lead_s(self) -> float:
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         if not wanted:
             print(f'no missed conflict in {args.out / "conflicts.csv"}')
             return 0
-    from rcas_sim.assess import _network
+    from rcas_sim.scoring import _network
 
     track_map, lines = _network()
     for seed, tram, t in wanted:

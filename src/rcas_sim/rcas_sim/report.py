@@ -32,7 +32,7 @@ def _figures(s: Summary) -> list[tuple[str, str]]:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from rcas_sim.assess import _network
+    from rcas_sim.scoring import _network
     from rcas_sim.lines import junctions
 
     out = []
