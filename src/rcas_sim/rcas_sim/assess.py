@@ -6,14 +6,15 @@ Each task (:func:`rcas_sim.world.run_task`) is the whole city for ``--task-s`` s
 its own seed: run without the system (where would the hazards have led?) and with it
 (every tram's chain judging, warned drivers braking). Tasks run on a Dask LocalCluster of
 ``--workers`` processes, or on the scheduler given; each finished task is written to
-``OUT/tasks/task_SEED.json`` at once, and a task whose file is there is not run again (a
-sweep stopped half-way resumes). The merged results are ``OUT/tasks.csv``,
+``OUT/tasks/task_SEED.json`` at once, and a task whose file is there, run by the same code
+(:func:`code_digest`) for the same spec, is not run again (a sweep stopped half-way
+resumes). The merged results are ``OUT/tasks.csv``,
 ``OUT/conflicts.csv`` and ``OUT/alerts.csv``; the report is ``OUT/report.html``.
 
-Scored per conflict (a collision in the run without the system): was the tram that ran
-into the other warned before it, how long before the last moment its driver could still
-have stopped (braking t_r = 1 s after the warning as the braking model predicts, which is
-what eq. 3 assumes), and did it collide all the same. A WARNING or CAUTION is a nuisance when the tram is in no conflict
+Scored per conflict (a collision in the run without the system; :mod:`rcas_sim.scoring`):
+was the tram that ran into the other warned before it, how long before the last moment its
+driver could still have stopped (braking t_r = 1 s after the warning as the braking model
+predicts, which is what eq. 3 assumes), and did it collide all the same. A WARNING or CAUTION is a nuisance when the tram is in no conflict
 within the minute after it and no hazard struck it or the tram ahead in the minute before.
 """
 
