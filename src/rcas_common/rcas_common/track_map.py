@@ -270,6 +270,7 @@ class PointGrid:
         self._cell_i, self._cell_j = keys // self._cols, keys % self._cols
         self._first, self._end = first, first + count
         self._span = {int(k): (int(a), int(b)) for k, a, b in zip(keys, first, first + count)}
+        self._py: tuple[list[int], list[float], list[float]] | None = None   # within_few's lists
 
     def _candidates(self, x: float, y: float, r: float) -> np.ndarray:
         c = self.cell_m
@@ -294,6 +295,33 @@ class PointGrid:
         idx = self._candidates(x, y, r)
         d = self.data[idx] - (x, y)
         return idx[np.einsum('ij,ij->i', d, d) <= r * r]
+
+    def within_few(self, x: float, y: float, r: float) -> list[int] | None:
+        """:meth:`within` for a radius of a few cells, as Python ints in Python floats (the
+        same points: the same arithmetic), where numpy's dispatch costs more than the work;
+        None when the radius spans more than 64 cells."""
+        c = self.cell_m
+        i0, i1 = max(int(math.floor((x - r - self.mins[0]) / c)), 0), int(math.floor((x + r - self.mins[0]) / c))
+        j0 = max(int(math.floor((y - r - self.mins[1]) / c)), 0)
+        j1 = min(int(math.floor((y + r - self.mins[1]) / c)), self._cols - 1)
+        if i1 < i0 or j1 < j0:
+            return []
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > 64:
+            return None
+        if self._py is None:
+            self._py = (self._order.tolist(), self.data[:, 0].tolist(), self.data[:, 1].tolist())
+        order, px, py = self._py
+        r2, out = r * r, []
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                span = self._span.get(i * self._cols + j)
+                if span is None:
+                    continue
+                for k in order[span[0]:span[1]]:
+                    dx, dy = px[k] - x, py[k] - y
+                    if dx * dx + dy * dy <= r2:
+                        out.append(k)
+        return out
 
     def nearest_distance(self, x: float, y: float) -> float:
         """Distance from (x, y) to the nearest point."""
@@ -419,6 +447,8 @@ class TrackMap:
                                 int(self._seg_first[self._k[tid]]))
                           for tid, t in self.tracks.items()}
         self._near: dict[tuple[int, int], float] = {}   # fine cell: how far its points may be from a track
+        self._owner_py: list[int] | None = None        # nearby's, made at its first call
+        self._index_seg_py: list[int] = []
 
     # -- loading ---------------------------------------------------------------
 
@@ -580,6 +610,9 @@ class TrackMap:
 
     def nearby(self, x: float, y: float, radius_m: float) -> list[Projection]:
         """The nearest point of every track within radius_m, nearest first."""
+        hits = self._index.within_few(x, y, radius_m + self._index_spacing)
+        if hits is not None:
+            return self._nearby_few(x, y, radius_m, hits)
         segs = self._segments_near(x, y, radius_m + self._index_spacing)
         if not len(segs):
             return []
@@ -590,6 +623,29 @@ class TrackMap:
         firsts = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
         out = [self._projection(int(segs[j]), float(u[j]), float(dist2[j]), float(cross[j]))
                for j in firsts if dist2[j] <= radius_m * radius_m]
+        return sorted(out, key=lambda p: p.distance_m)
+
+    def _nearby_few(self, x: float, y: float, radius_m: float, hits: list[int]) -> list[Projection]:
+        """:meth:`nearby` over the segments of a few index points, in Python floats with
+        :meth:`_foot`'s arithmetic (the estimator's births ask it at up to 10 Hz, twice): the
+        same projections to the last bit, in the same order."""
+        if self._owner_py is None:
+            self._owner_py, self._index_seg_py = self._owner.tolist(), self._index_seg.tolist()
+        owner, seg_of = self._owner_py, self._index_seg_py
+        best: dict[int, tuple[float, int, float, float]] = {}
+        for i in sorted({seg_of[k] for k in hits}):
+            ax, ay, dx, dy, len2 = self._seg_py[i]
+            rx, ry = x - ax, y - ay
+            u = (rx * dx + ry * dy) / len2
+            u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
+            ox, oy = rx - u * dx, ry - u * dy
+            d2 = ox * ox + oy * oy
+            o = owner[i]
+            got = best.get(o)
+            if got is None or d2 < got[0]:     # the first of equals, as the lexsort has it
+                best[o] = (d2, i, u, dx * ry - dy * rx)
+        r2 = radius_m * radius_m
+        out = [self._projection(i, u, d2, cross) for _, (d2, i, u, cross) in sorted(best.items()) if d2 <= r2]
         return sorted(out, key=lambda p: p.distance_m)
 
     def nearby_latlon(self, lat_deg: float, lon_deg: float, radius_m: float) -> tuple[Projection, ...]:

@@ -422,3 +422,39 @@ def test_within_distance_is_distance_to_nearest_within(net):
         assert 100 < sum(got) < 2900       # both answers were given
     again = [net.within_distance(x, y, 25.0) for x, y in points]      # from the remembered cells
     assert again == [net.distance_to_nearest(x, y) <= 25.0 for x, y in points]
+
+
+def test_nearby_in_python_floats_is_the_vectorised_answer_to_the_bit(net):
+    """nearby over a few index cells walks Python floats; it must give the projections the
+    numpy path gives (every segment near at once, the nearest per track, nearest first),
+    bit for bit and in the same order, and fall back to numpy for a wide radius."""
+
+    def vectorised(x: float, y: float, radius_m: float) -> list:
+        segs = net._segments_near(x, y, radius_m + net._index_spacing)
+        if not len(segs):
+            return []
+        u, dist2, cross = net._foot(x, y, segs)
+        owner = net._owner[segs]
+        order = np.lexsort((dist2, owner))
+        firsts = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+        out = [net._projection(int(segs[j]), float(u[j]), float(dist2[j]), float(cross[j]))
+               for j in firsts if dist2[j] <= radius_m * radius_m]
+        return sorted(out, key=lambda p: p.distance_m)
+
+    rng = np.random.default_rng(11)
+    found = 0
+    for tid in net.tracks:
+        for s in rng.uniform(0.0, net.tracks[tid].length_m, 60):
+            x, y, _ = net.xy_at(tid, float(s))
+            x, y = x + rng.normal(0.0, 6.0), y + rng.normal(0.0, 6.0)
+            for radius in (10.0, 15.0):
+                assert net._index.within_few(x, y, radius + net._index_spacing) is not None
+                got = net.nearby(x, y, radius)
+                assert got == vectorised(x, y, radius)
+                found += len(got)
+            assert net._index.within_few(x, y, 300.0) is None       # numpy's, unchanged
+            assert net.nearby(x, y, 300.0) == vectorised(x, y, 300.0)
+    assert found > 200
+    # far from every track: nothing, either way
+    x, y, _ = net.xy_at(next(iter(net.tracks)), 0.0)
+    assert net.nearby(x + 5000.0, y + 5000.0, 10.0) == [] == vectorised(x + 5000.0, y + 5000.0, 10.0)
