@@ -109,7 +109,10 @@ def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
     return dict(
         spec=asdict(spec), tram_hours=with_system.tram_hours, decisions=with_system.decisions,
         degraded=with_system.degraded, cams_sent=with_system.cams_sent, cams_heard=with_system.cams_heard,
-        collisions_with=len(with_system.collisions), collisions_without=len(without.collisions_without),
+        # as the conflicts and the tram-hours: from the end of the warm-up (two trams of two
+        # lines may start overlapped across a track's end: seed 7's collision at 0.1 s)
+        collisions_with=sum(e.t >= spec.warmup_s for e in with_system.collisions),
+        collisions_without=sum(e.t >= spec.warmup_s for e in without.collisions_without),
         hazards=dict(Counter(h.kind for h in hazards)), opportunities=without.opportunities,
         conflicts=conflicts, alerts=alerts,
         junction_decisions={str(k): v for k, v in with_system.junction_decisions.items()},

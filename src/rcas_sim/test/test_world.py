@@ -120,3 +120,17 @@ def test_a_warned_run_is_judged_without_what_the_warning_changed():
     assert same_course(without, {1: [(5.0, 50.2, 0, 0, 0)], 2: [(5.0, 100.0, 0, 0, 0)]}, 5.0)
     assert not same_course(without, {1: [(5.0, 50.0, 0, 0, 0)], 2: [(5.0, 133.0, 0, 0, 0)]}, 5.0)
     assert not same_course(without, {1: [(5.0, 50.0, 0, 0, 0)]}, 5.0)
+
+
+def test_collisions_are_counted_from_the_end_of_the_warm_up():
+    from rcas_sim.scoring import score
+    from rcas_sim.world import Event, TaskResult
+
+    spec = TaskSpec(seed=1, duration_s=100.0, warmup_s=30.0)
+    with_system, without = TaskResult({}), TaskResult({})
+    with_system.collisions = [Event(0.1, 1, 'rear', 2, 0.0), Event(50.0, 3, 'rear', 4, 5.0)]
+    without.collisions_without = [Event(0.1, 1, 'rear', 2, 0.0), Event(29.9, 5, 'flank', 6, 3.0),
+                                  Event(30.0, 7, 'rear', 8, 4.0)]
+    got = score(spec, with_system, without)
+    # (before: 2 and 3, the start's overlap and the warm-up counted against scored hours)
+    assert (got['collisions_with'], got['collisions_without']) == (1, 1)
