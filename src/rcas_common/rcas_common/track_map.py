@@ -613,6 +613,10 @@ class TrackMap:
         hits = self._index.within_few(x, y, radius_m + self._index_spacing)
         if hits is not None:
             return self._nearby_few(x, y, radius_m, hits)
+        return self._nearby_vectorised(x, y, radius_m)
+
+    def _nearby_vectorised(self, x: float, y: float, radius_m: float) -> list[Projection]:
+        """:meth:`nearby` in numpy, for a radius of many index cells."""
         segs = self._segments_near(x, y, radius_m + self._index_spacing)
         if not len(segs):
             return []

@@ -429,18 +429,7 @@ def test_nearby_in_python_floats_is_the_vectorised_answer_to_the_bit(net):
     numpy path gives (every segment near at once, the nearest per track, nearest first),
     bit for bit and in the same order, and fall back to numpy for a wide radius."""
 
-    def vectorised(x: float, y: float, radius_m: float) -> list:
-        segs = net._segments_near(x, y, radius_m + net._index_spacing)
-        if not len(segs):
-            return []
-        u, dist2, cross = net._foot(x, y, segs)
-        owner = net._owner[segs]
-        order = np.lexsort((dist2, owner))
-        firsts = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
-        out = [net._projection(int(segs[j]), float(u[j]), float(dist2[j]), float(cross[j]))
-               for j in firsts if dist2[j] <= radius_m * radius_m]
-        return sorted(out, key=lambda p: p.distance_m)
-
+    vectorised = net._nearby_vectorised
     rng = np.random.default_rng(11)
     found = 0
     for tid in net.tracks:
