@@ -166,19 +166,27 @@ class Summary:
     codes: tuple[str, ...] = ()   # the code digests the tasks were run by (one, unless merged by hand)
 
 
+def _lead_known(c: dict[str, Any]) -> bool:
+    """Whether a conflict's lead is known: judged on the run with the system, the last moment
+    is looked for only up to the warning, so a lead there is exact when late and only
+    'at least 0' otherwise (left out of the distribution)."""
+    lead = c['lead_s']
+    if lead is None or not math.isfinite(lead):
+        return False
+    return c.get('judged_on', 'without') == 'without' or lead < 0.0
+
+
 def summarize(rows: list[dict[str, Any]]) -> Summary:
     hours = sum(r['tram_hours'] for r in rows)
     conflicts = [c for r in rows for c in r['conflicts']]
     alerts = [a for r in rows for a in r['alerts']]
-    # a lead judged on the run with the system is known only up to its warning (at most 0)
-    leads = sorted(c['lead_s'] for c in conflicts if c['lead_s'] is not None and math.isfinite(c['lead_s'])
-                   and c.get('judged_on', 'without') == 'without')
+    leads = sorted(c['lead_s'] for c in conflicts if _lead_known(c))
     by_scenario: dict[str, dict[str, Any]] = {}
     diverged = sum(c['outcome'] == 'diverged' for c in conflicts)
     conflicts = [c for c in conflicts if c['outcome'] != 'diverged']
     for name in HAZARDS + ('traffic',):
         cs = [c for c in conflicts if c['scenario'] == name]
-        ls = [c['lead_s'] for c in cs if math.isfinite(c['lead_s']) and c.get('judged_on', 'without') == 'without']
+        ls = [c['lead_s'] for c in cs if _lead_known(c)]
         by_scenario[name] = dict(conflicts=len(cs), missed=binomial_share(sum(c['missed'] for c in cs), len(cs)),
                                  lead_median_s=float(np.median(ls)) if ls else math.nan,
                                  hazards=sum(r['hazards'].get(name, 0) for r in rows))

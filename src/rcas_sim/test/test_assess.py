@@ -62,3 +62,19 @@ def test_a_small_sweep_on_dask_resumes_and_reports(tmp_path):
     dom = subprocess.run([CHROMIUM, '--headless', '--no-sandbox', '--disable-gpu', '--virtual-time-budget=10000',
                           '--dump-dom', report.as_uri()], capture_output=True, text=True, timeout=120).stdout
     assert re.search(r'data-figures-rendered="3"', dom), dom[-500:]
+
+
+def test_the_lead_distribution_keeps_a_late_warning_judged_on_the_run_with_the_system():
+    def conflict(lead: float, judged_on: str, outcome: str) -> dict:
+        return dict(lead_s=lead, judged_on=judged_on, outcome=outcome, scenario='inattentive',
+                    missed=outcome == 'late')
+    row = dict(tram_hours=10.0, cpu_s=100.0, decisions=1000, degraded=10, collisions_with=0,
+               collisions_without=4, hazards={'inattentive': 4}, junction_decisions={}, junction_degraded={},
+               alerts=[], code='x',
+               conflicts=[conflict(1.5, 'without', 'in time'), conflict(-0.4, 'with', 'late'),
+                          conflict(0.0, 'with', 'in time'), conflict(float('nan'), 'without', 'diverged')])
+    s = assess.summarize([row])
+    # the late one is exact (its last moment found before the warning); the other judged on
+    # the run with the system is only 'at least 0' and left out
+    assert s.leads_s == [-0.4, 1.5]
+    assert (s.conflicts, s.missed.count, s.diverged) == (3, 1, 1)
