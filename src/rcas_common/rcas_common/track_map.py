@@ -272,11 +272,16 @@ class PointGrid:
         self._span = {int(k): (int(a), int(b)) for k, a, b in zip(keys, first, first + count)}
         self._py: tuple[list[int], list[float], list[float]] | None = None   # within_few's lists
 
-    def _candidates(self, x: float, y: float, r: float) -> np.ndarray:
+    def _cells(self, x: float, y: float, r: float) -> tuple[int, int, int, int]:
+        """The cells (rows i0..i1, columns j0..j1) a radius about (x, y) touches."""
         c = self.cell_m
         i0, i1 = max(int(math.floor((x - r - self.mins[0]) / c)), 0), int(math.floor((x + r - self.mins[0]) / c))
         j0 = max(int(math.floor((y - r - self.mins[1]) / c)), 0)
         j1 = min(int(math.floor((y + r - self.mins[1]) / c)), self._cols - 1)
+        return i0, i1, j0, j1
+
+    def _candidates(self, x: float, y: float, r: float) -> np.ndarray:
+        i0, i1, j0, j1 = self._cells(x, y, r)
         if i1 < i0 or j1 < j0:
             return np.zeros(0, dtype=np.int64)
         if (i1 - i0 + 1) * (j1 - j0 + 1) <= 64:
@@ -300,10 +305,7 @@ class PointGrid:
         """:meth:`within` for a radius of a few cells, as Python ints in Python floats (the
         same points: the same arithmetic), where numpy's dispatch costs more than the work;
         None when the radius spans more than 64 cells."""
-        c = self.cell_m
-        i0, i1 = max(int(math.floor((x - r - self.mins[0]) / c)), 0), int(math.floor((x + r - self.mins[0]) / c))
-        j0 = max(int(math.floor((y - r - self.mins[1]) / c)), 0)
-        j1 = min(int(math.floor((y + r - self.mins[1]) / c)), self._cols - 1)
+        i0, i1, j0, j1 = self._cells(x, y, r)
         if i1 < i0 or j1 < j0:
             return []
         if (i1 - i0 + 1) * (j1 - j0 + 1) > 64:
