@@ -93,14 +93,16 @@ def code_digest() -> str:
     return h.hexdigest()[:12]
 
 
-def _reusable(path: Path, spec: TaskSpec) -> bool:
+def _reusable(path: Path, spec: TaskSpec) -> dict[str, Any] | None:
+    """The task file's result when this code ran it for this spec, else None."""
     if not path.exists():
-        return False
+        return None
     try:
         done = json.loads(path.read_text())
     except (OSError, ValueError):
-        return False
-    return done.get('code') == code_digest() and done.get('spec') == json.loads(json.dumps(asdict(spec)))
+        return None
+    same = done.get('code') == code_digest() and done.get('spec') == json.loads(json.dumps(asdict(spec)))
+    return done if same else None
 
 
 def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | None = None,
@@ -112,7 +114,8 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
     tasks = out / 'tasks'
     tasks.mkdir(parents=True, exist_ok=True)
     done = {s.seed: tasks / f'task_{s.seed}.json' for s in specs}
-    todo = [s for s in specs if not _reusable(done[s.seed], s)]
+    results = {s.seed: r for s in specs if (r := _reusable(done[s.seed], s)) is not None}
+    todo = [s for s in specs if s.seed not in results]
     stale = sum(done[s.seed].exists() for s in todo)
     if not quiet:
         print(f'{len(specs)} tasks, {len(specs) - len(todo)} already done in {tasks} (code {code_digest()})'
@@ -130,9 +133,11 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
             for fut in as_completed(futures):
                 result = dict(fut.result(), code=code_digest())
                 path = done[result['spec']['seed']]
+                text = json.dumps(result)
                 tmp = path.with_suffix('.tmp')
-                tmp.write_text(json.dumps(result))
+                tmp.write_text(text)
                 tmp.replace(path)
+                results[result['spec']['seed']] = json.loads(text)   # as a resumed sweep reads it
                 n += 1
                 hours += result['tram_hours']
                 if not quiet:
@@ -141,7 +146,7 @@ def run(specs: list[TaskSpec], out: Path, workers: int = 2, scheduler: str | Non
                 print(flush=True)
         if cluster is not None:
             cluster.close()
-    return [json.loads(done[s.seed].read_text()) for s in sorted(specs, key=lambda s: s.seed)]
+    return [results[s.seed] for s in sorted(specs, key=lambda s: s.seed)]
 
 
 # -- the merged table -------------------------------------------------------------------------
