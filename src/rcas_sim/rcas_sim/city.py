@@ -75,18 +75,29 @@ def city_plans(track_map: TrackMap, lines: list[Line], timetable: Timetable, see
     return _apart(track_map, plans)
 
 
+def _body(plan: TramPlan, step_m: float = 2.0) -> list[tuple[str, float]]:
+    """(track, s) of points along a standing tram, front to rear: its body may span a
+    track's end, where the next track's s starts again."""
+    d0 = plan.start_d
+    ds = np.append(np.arange(d0, max(d0 - TRAM_LENGTH_M, 0.0), -step_m), max(d0 - TRAM_LENGTH_M, 0.0))
+    return [plan.route.place(float(d))[:2] for d in ds]
+
+
 def _apart(track_map: TrackMap, plans: list[TramPlan], clear_m: float = 3.0 * TRAM_LENGTH_M) -> list[TramPlan]:
     """The trams standing at the start no closer than ``clear_m`` to one another (lines sharing
     a street would otherwise put two in one place) and none inside a merge (the interlocking
-    starts with every merge free): such a one is left out."""
+    starts with every merge free): such a one is left out. Judged on every point of each
+    body, on every track it spans (per front alone, two lines' trams stood overlapped across
+    a track's end)."""
     kept: list[TramPlan] = []
     where: dict[str, list[float]] = {}
     for p in plans:
         if not p.enters_at_departure:
-            tid, s, _ = p.route.place(p.start_d)
-            if any(abs(s - s2) < clear_m for s2 in where.get(tid, ())) or \
+            body = _body(p)
+            if any(abs(s - s2) < clear_m for tid, s in body for s2 in where.get(tid, ())) or \
                     in_a_merge(track_map, p.route, p.start_d):
                 continue
-            where.setdefault(tid, []).append(s)
+            for tid, s in body:
+                where.setdefault(tid, []).append(s)
         kept.append(p)
     return kept

@@ -76,3 +76,14 @@ def test_ten_minutes_of_the_city_at_an_8_minute_headway(ostrava):
     # a tram's commercial speed in a city, stops and signals included
     assert 15.0 <= np.mean(speeds) * 3.6 <= 25.0, np.mean(speeds) * 3.6
     assert sum(m.stop for m in traffic.motion) > 800
+
+
+@needs_ostrava
+def test_no_two_trams_start_overlapped_where_a_track_ends(ostrava):
+    # The start's spacing was kept per track: seeds 7, 12 and 22 placed two trams of two
+    # lines overlapped across a track's end, and they collided at 0.1 s.
+    track_map, lines = ostrava
+    for seed in (7, 12, 22):
+        traffic = Traffic(track_map, city_plans(track_map, lines, Timetable(480.0, 300.0), seed=seed))
+        traffic.advance()
+        assert traffic.collisions == [], seed
