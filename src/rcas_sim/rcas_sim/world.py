@@ -257,6 +257,38 @@ class _Schedule:
         return cls(out)
 
 
+def _latest_stop(rows_i: list, d_j: dict[float, float], j: int, stopping_m, reaction_time_s: float,
+                 leader_d, t_cut: float = math.inf) -> float:
+    """The latest row of tram i (t, d, v, gap, ahead) at which its driver, warned then, would
+    still have stopped short of tram j: during his reaction time the tram goes on as its rows
+    say (past ``t_cut``, at the speed and acceleration of ``t_cut``), then it brakes as
+    ``stopping_m(v)`` says; ``leader_d(key, t_stop)`` is where tram j then is. Only rows up
+    to ``t_cut`` with j ahead count. NaN: none."""
+    at = {round(t, 1): (d, v) for t, d, v, _, _ in rows_i}
+    key_cut = round(t_cut, 1) if math.isfinite(t_cut) else math.inf
+    if math.isfinite(t_cut):
+        d_c, v_c = at[key_cut]
+        before = at.get(round(t_cut - DT_S, 1))
+        a_c = (v_c - before[1]) / DT_S if before is not None else 0.0
+    for t, d, _, gap, ahead in reversed(rows_i):
+        key = round(t, 1)
+        if t > t_cut + 1e-9 or ahead != j or key not in d_j or not math.isfinite(gap):
+            continue
+        key_r = round(t + reaction_time_s, 1)
+        if key_r <= key_cut and key_r in at:
+            d_r, v_r = at[key_r]
+        elif math.isfinite(t_cut):
+            tau = key_r - key_cut
+            v_r = max(v_c + a_c * tau, 0.0)
+            d_r = d_c + 0.5 * (v_c + v_r) * tau
+        else:
+            continue   # (no row t_r later: the collision came within t_r of t)
+        t_stop = key_r + 2.0 * stopping_m(v_r) / max(v_r, 0.1)
+        if gap + (leader_d(key, t_stop) - d_j[key]) - (d_r - d) >= stopping_m(v_r):
+            return float(t)
+    return math.nan
+
+
 def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopping_m,
                 reaction_time_s: float = REACTION_TIME_S) -> float:
     """The latest moment tram i's driver, warned then, would still have stopped short of tram j
@@ -264,18 +296,9 @@ def last_moment(history: dict[int, deque], i: int, j: int, d_j_end: float, stopp
     his reaction time the tram goes on as it did in that run (a braking under way for a stop
     or a curve goes on), then it brakes as the braking model says (``stopping_m(v)``). NaN
     when never in the history."""
-    rows = list(history.get(i, ()))
-    d_j = {round(t, 1): d for t, d, _, _, _ in history.get(j, ())}
-    at = {round(t, 1): (d, v) for t, d, v, _, _ in rows}
-    for t, d, _, gap, ahead in reversed(rows):
-        key = round(t, 1)
-        later = at.get(round(t + reaction_time_s, 1))
-        if ahead != j or key not in d_j or not math.isfinite(gap) or later is None:
-            continue   # (no row t_r later: the collision came within t_r of t)
-        d_r, v_r = later
-        if gap + (d_j_end - d_j[key]) - (d_r - d) >= stopping_m(v_r):
-            return float(t)
-    return math.nan
+    d_j = {round(t, 1): d for t, d, *_ in history.get(j, ())}
+    return _latest_stop(list(history.get(i, ())), d_j, j, stopping_m, reaction_time_s,
+                        leader_d=lambda key, t_stop: d_j_end)
 
 
 def stopping_of(config: ChainConfig):
@@ -307,31 +330,12 @@ def last_moment_warned(rows_i: list, rows_j: list, j: int, t_w: float, stopping_
     is left out: a reaction time reaching past ``t_w`` goes on at the speed and acceleration
     of ``t_w``; tram j is where it was when tram i would have stood. NaN when j was never
     ahead of it up to ``t_w``."""
-    at = {round(t, 1): (d, v) for t, d, v, _, _ in rows_i}
     d_j = {round(t, 1): d for t, d, *_ in rows_j}
-    key_w = round(t_w, 1)
-    if key_w not in at or not d_j:
+    if round(t_w, 1) not in {round(r[0], 1) for r in rows_i} or not d_j:
         return math.nan
-    d_w, v_w = at[key_w]
-    before = at.get(round(t_w - DT_S, 1))
-    a_w = (v_w - before[1]) / DT_S if before is not None else 0.0
     t_end = max(d_j)
-    for t, d, _, gap, ahead in reversed(rows_i):
-        key = round(t, 1)
-        if t > t_w + 1e-9 or ahead != j or key not in d_j or not math.isfinite(gap):
-            continue
-        key_r = round(t + reaction_time_s, 1)
-        if key_r <= key_w and key_r in at:
-            d_r, v_r = at[key_r]
-        else:
-            tau = key_r - key_w
-            v_r = max(v_w + a_w * tau, 0.0)
-            d_r = d_w + 0.5 * (v_w + v_r) * tau
-        t_stop = key_r + 2.0 * stopping_m(v_r) / max(v_r, 0.1)
-        d_j_stop = d_j.get(round(min(t_stop, t_end), 1), d_j[key])
-        if gap + (d_j_stop - d_j[key]) - (d_r - d) >= stopping_m(v_r):
-            return float(t)
-    return math.nan
+    return _latest_stop(rows_i, d_j, j, stopping_m, reaction_time_s, t_cut=t_w,
+                        leader_d=lambda key, t_stop: d_j.get(round(min(t_stop, t_end), 1), d_j[key]))
 
 
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
