@@ -50,7 +50,7 @@
     on_sight_speed_mps: 3.0     # trams close up in a queue on sight: no warning of a tram ahead closed
     on_sight_max_speed_mps: 4.2 # in on slower than this, while I drive below 15 km/h
     normal_braking_mps2: 1.3    # no WARNING tone while a planned stop at this rate still stops short (a tram ahead, a merge)
-    braking_uncertainty_sigmas: 1.0   # while I brake, short of a tram ahead by 1 sigma of the gap, not 2
+    braking_uncertainty_sigmas: 1.0   # while I brake aimed at a tram ahead (held, ending within 2 sigma past it): 1 sigma of the gap, not 2
     lookahead_s: 0.1            # one decision period (0: the paper's eq. 3 exactly)
     stale_after_s: 1.5          # older CAMs are widened by what the tram can have done since
     warning_hold_s: 2.0

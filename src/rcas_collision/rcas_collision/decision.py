@@ -72,8 +72,9 @@ class DecisionConfig:
             departs on sight, 1.5-3 m apart, nearer than eq. 3 allows even at 1 m/s and than
             GNSS can resolve.
         braking_uncertainty_sigmas: While my estimate shows a braking that will not stop short
-            of a tram ahead, eq. 3 is widened by this many sigma instead of k (0: on the best
-            estimate; he attends to the gap).
+            of a tram ahead, but held to a stop ends within k sigma past it (aimed at it), eq. 3
+            is widened by this many sigma instead of k (0: on the best estimate; he attends to
+            the gap). A braking that runs on farther is aimed beyond the tram: k sigma.
         normal_braking_mps2: A WARNING of a tram ahead (standing or driving away) or of a
             merge also needs that a normal stop begun now (at this rate, no reaction time: a
             planned stop, as at a signal) would not stop short; while one still would, eq. 3
@@ -647,6 +648,13 @@ def _sum(xs: list[float]) -> float:
     return total
 
 
+def overrun_m(p: Placed, trajectory: tuple[np.ndarray, np.ndarray], lookahead_m: float,
+              config: DecisionConfig, my_length_m: float) -> float:
+    """How far a trajectory of mine ends past the point it must stop short of (d_s
+    included; negative: it stops short)."""
+    return config.safety_margin_m + lookahead_m - min_separation(p, *trajectory, config, my_length_m)
+
+
 def standing_speed_mps(own: Own, config: DecisionConfig) -> float:
     """Below this speed I stand: 0.1 m/s, or k sigma of the estimate's speed (at most 0.5)."""
     return min(max(0.1, config.uncertainty_sigmas * own.speed_std_mps), 0.5)
@@ -769,8 +777,8 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         notes = [f'stale CAM: widened {p.widened_m:.0f} m'] if p.widened_m > 0 else []
 
         def short_of(t_s: np.ndarray, s_s: np.ndarray, widen_m: float | None = None) -> bool:
-            return min_separation(p, t_s, s_s, config, own.length_m) - lookahead \
-                - (widen if widen_m is None else widen_m) - config.safety_margin_m > 0.0
+            return overrun_m(p, (t_s, s_s), lookahead, config, own.length_m) \
+                + (widen if widen_m is None else widen_m) < 0.0
 
         applied = widen
 
@@ -791,7 +799,14 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # that last moment a driver who has not braked (t_r, then the predicted braking)
             # could no longer stop short, and below ~30 km/h a normal stop needs less room
             # than that driver does.
-            if held is not None:
+            # Only a braking aimed at the tram, within the widening, is given the narrower
+            # one: held to a stop on the best estimate, it ends no farther past the stop point
+            # than the full widening. One that runs on past that is aimed beyond it (a platform):
+            # the inattentive driver of the city sweep's one miss (seed 13, 174.5 s) braked at
+            # 0.83 m/s2 for a stop 15 m past a standing tram, judged 4.2-4.7 m long by two
+            # correlated GNSS errors, and 1 sigma warned him 0.4 s after his last moment.
+            if held is not None and held_best is not None and \
+                    overrun_m(p, held_best, lookahead, config, own.length_m) <= widen:
                 k = config.uncertainty_sigmas
                 applied = widen * config.braking_uncertainty_sigmas / k if k > 0.0 else 0.0
                 margin += widen - applied

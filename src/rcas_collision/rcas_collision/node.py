@@ -80,8 +80,9 @@ class CollisionNode(ros.GuardedNode):
                 'My estimate decelerates harder than this (less k sigma): the trajectory keeps that '
                 'braking for t_r', 0.05, 3.0)),
             'braking_uncertainty_sigmas': (0.0, ros.float_param(
-                'While I brake, a tram ahead my braking will not stop short of is judged widened by this '
-                'many sigma of the separation instead of uncertainty_sigmas (0: the best estimate)', 0.0, 5.0)),
+                'While I brake, a tram ahead my braking will not stop short of, but would end within '
+                'uncertainty_sigmas past (aimed at it), is judged widened by this many sigma of the '
+                'separation instead of uncertainty_sigmas (0: the best estimate)', 0.0, 5.0)),
             'vehicle_length_m': (15.1, ros.float_param('My tram length (flank: my rear clears the merge)',
                                                        2.0, 102.3)),
             'warning_hold_s': (2.0, ros.float_param('A warning stays at least this long', 0.0, 30.0)),

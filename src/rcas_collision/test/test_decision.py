@@ -341,22 +341,36 @@ def test_a_tram_picking_up_speed_goes_on_until_the_driver_reacts(depot):
 
 
 def test_a_braking_under_way_that_will_not_do_is_judged_widened(depot):
-    """A driver braking gently for a stop beyond a standing tram: eq. 3 widened by
-    braking_uncertainty_sigmas (his braking may be aimed past the tram)."""
+    """A driver braking for a stop: where his braking, held, would end within the full
+    widening past a standing tram (aimed at it), eq. 3 is widened by
+    braking_uncertainty_sigmas; where it runs on farther (aimed at a platform beyond it, the
+    city sweep's miss), by the full k sigma."""
     cfg = DecisionConfig(safety_margin_m=1.0, lookahead_s=0.0, normal_braking_mps2=1.3, uncertainty_sigmas=2.0,
                          braking_uncertainty_sigmas=1.0)
     me = Own(100.0, 'depot_1', 500.0, 10.0, 1, True, position_std_m=1.0, accel_mps2=-1.0, accel_std_mps2=0.05)
     d_br = 100.0 / (2 * 2.0)
-    # held -0.9 m/s2 for t_r: 9.55 m, then 2 m/s2 from 9.1 m/s: 20.7 m; d_s 1 m, widened by
-    # 1 sigma (1 m), not 2; the braking held stops after 55.6 m, a planned stop (1.3 m/s2) 38.5 m
-    for rear, level in ((36.0, LEVEL_NONE), (33.0, LEVEL_NONE), (32.0, LEVEL_WARNING), (31.0, LEVEL_WARNING)):
+    # aimed beyond: held to a stop after 50 m, 14-22 m past the tram. Held -0.9 m/s2 for t_r:
+    # 9.55 m, then 2 m/s2 from 9.1 m/s: 20.7 m; d_s 1 m, widened by 2 sigma (2 m); a planned
+    # stop (1.3 m/s2) needs 38.5 m
+    for rear, level in ((36.0, LEVEL_NONE), (34.0, LEVEL_NONE), (33.0, LEVEL_WARNING), (31.0, LEVEL_WARNING)):
         d = decide(me, d_br, True, [other_at(depot, 500.0 + rear + 15.1)], depot, cfg)
         assert d.level == level, rear
-        assert d.margin_m == pytest.approx(rear - 30.25 - 2.0, abs=0.05)
-        assert d.safety_margin_m == pytest.approx(2.0, abs=0.01)
-    # on the best estimate (0 sigma, the node's default) 32 m is left alone
+        assert d.margin_m == pytest.approx(rear - 30.25 - 3.0, abs=0.05)
+        assert d.safety_margin_m == pytest.approx(3.0, abs=0.01)
+    # aimed at it: sigma 3 m, the full widening 6 m; held at 1.35 m/s2 to a stop after 37.0 m,
+    # 5 m past the stop point short of a tram 33 m ahead: widened by 1 sigma (3 m), not 2
+    aimed = replace(me, position_std_m=3.0, accel_mps2=-1.35)
+    d = decide(aimed, d_br, True, [other_at(depot, 500.0 + 33.0 + 15.1)], depot, cfg)
+    assert d.safety_margin_m == pytest.approx(4.0, abs=0.01) and d.level == LEVEL_NONE
+    full = decide(aimed, d_br, True, [other_at(depot, 500.0 + 33.0 + 15.1)], depot,
+                  replace(cfg, braking_uncertainty_sigmas=2.0))
+    assert full.level == LEVEL_WARNING and full.margin_m == pytest.approx(d.margin_m - 3.0, abs=0.01)
+    # ... farther ahead, 30 m, it runs on 8 m past: aimed beyond, the full 2 sigma
+    d = decide(aimed, d_br, True, [other_at(depot, 500.0 + 30.0 + 15.1)], depot, cfg)
+    assert d.safety_margin_m == pytest.approx(7.0, abs=0.01) and d.level == LEVEL_WARNING
+    # on the best estimate (0 sigma, the node's default) the aimed one is left alone
     best = replace(cfg, braking_uncertainty_sigmas=0.0)
-    assert decide(me, d_br, True, [other_at(depot, 500.0 + 32.0 + 15.1)], depot, best).level == LEVEL_NONE
+    assert decide(aimed, d_br, True, [other_at(depot, 500.0 + 33.0 + 15.1)], depot, best).level == LEVEL_NONE
     # ... and a braking that stops short on the best estimate is left alone
     firm = replace(me, accel_mps2=-1.6)    # held to a stop: 10 * 10 / 3.0 = 33.3 m
     assert decide(firm, d_br, True, [other_at(depot, 500.0 + 35.0 + 15.1)], depot, cfg).level == LEVEL_NONE
