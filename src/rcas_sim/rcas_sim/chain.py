@@ -44,7 +44,7 @@ from rcas_common.paths import share_file
 from rcas_common.track_map import TrackMap
 from rcas_estimator.estimator import Estimate, EstimatorConfig
 from rcas_estimator.estimator import config_from_params as estimator_config
-from rcas_estimator.network import NetworkEstimator
+from rcas_estimator.network import NetworkConfig, NetworkEstimator
 from rcas_v2x_bridge.cam_codec import CamFields, CodecError, decode_cam, encode_cam
 from rcas_v2x_bridge.its import CamGenState, Kinematics, cam_due, generation_delta_time, generation_time_from_delta
 
@@ -76,6 +76,7 @@ class ChainConfig:
     length_m: float = 15.1
     width_m: float = 2.48
     output_step_s: float = 0.1
+    network: NetworkConfig = NetworkConfig()   # the estimator's on the track graph (the node's defaults)
 
     @cached_property
     def braking_key(self) -> tuple:
@@ -110,7 +111,7 @@ class TramChain:
         self.station_id = station_id
         self.config = config
         self.estimator = NetworkEstimator(track_map, replace(config.estimator, track_id=track_id,
-                                                             direction=direction))
+                                                             direction=direction), config.network)
         self.latch = latch_from_params(config.collision)
         self.accel = RecentAcceleration()
         self.others: dict[int, Other] = {}

@@ -341,7 +341,8 @@ def last_moment_warned(rows_i: list, rows_j: list, j: int, t_w: float, stopping_
 def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: ChainConfig | None = None,
              system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
              trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None,
-             watch: dict[int, list[WatchRow]] | None = None, pairs: list[dict] | None = None) -> TaskResult:
+             watch: dict[int, list[WatchRow]] | None = None, pairs: list[dict] | None = None,
+             on_estimate=None) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
@@ -351,7 +352,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
     ends the run early (to look at one moment: the draws are those of the whole task);
     ``watch`` (station id: rows) records those trams' truth, estimate and decision per tick;
     ``pairs`` (the run without's conflicts) has the run with the system keep its rows of their
-    trams (:attr:`TaskResult.paths`)."""
+    trams (:attr:`TaskResult.paths`). ``on_estimate(t, station, (track, s, direction, v), est)``
+    is called with each tram's truth and estimate every tick (a calibration check)."""
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     chosen = [ln for ln in lines if not spec.refs or ln.ref in spec.refs]
     plans = city_plans(track_map, chosen, Timetable(spec.headway_s, spec.duration_s), spec.seed)
@@ -457,6 +459,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
                     started = (tid, direction)
                 fix, speed, accel = sensors[i].read(track_map, t, k, tid, s, direction, m.v, m.a)
                 est = chains[i].sense(t, None if fix is None else (*fix, FIX_COV), speed, accel)
+                if on_estimate is not None:
+                    on_estimate(t, sid[i], (tid, s, direction, m.v), est)
                 data = chains[i].cam(t, est)
                 if data is not None:
                     lat, lon = track_map.to_latlon(x, y)
