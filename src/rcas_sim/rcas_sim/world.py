@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -36,6 +37,7 @@ import numpy as np
 from rcas_collision.decision import LEVEL_CAUTION, LEVEL_WARNING
 from rcas_common.paths import OSTRAVA_RUNNING_SIDE
 from rcas_common.track_map import TrackMap
+from rcas_estimator.estimator import Estimate
 from rcas_sim.chain import ChainConfig, TramChain, braking as chain_braking
 from rcas_sim.channel import DELAY_S, Channel
 from rcas_sim.city import Timetable, city_plans
@@ -342,7 +344,8 @@ def run_task(track_map: TrackMap, lines: list[Line], spec: TaskSpec, config: Cha
              system: bool = True, given: list[tuple[float, int, str, float]] | None = None,
              trace: dict[int, list[TraceRow]] | None = None, until_s: float | None = None,
              watch: dict[int, list[WatchRow]] | None = None, pairs: list[dict] | None = None,
-             on_estimate=None) -> TaskResult:
+             on_estimate: Callable[[float, int, tuple[str, float, int, float], Estimate | None], None] | None = None,
+             ) -> TaskResult:
     """One task's run: with the system (``system``) or without it (the counterfactual).
 
     The run without finds the opportunities for hazards and draws them (``applied``); the
