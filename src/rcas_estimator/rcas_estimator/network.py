@@ -94,6 +94,7 @@ class Hypothesis:
     bias: float = 0.0         # GNSS cross-track bias, left of the driving direction, m
     bias_var: float = -1.0    # its variance (< 0: not started)
     bias_t: float = -math.inf
+    bias_model_var: float = -1.0  # the along-track bias' stationary variance it was last predicted with (< 0: none)
     gate_runs: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # sensor: (t, z) rejected in a row
 
     def leg_at(self, d: float) -> PathLeg:
@@ -122,7 +123,7 @@ class NetworkConfig:
     relocalise_after_s: float = 2.0  # ... over this long, before starting again from GNSS
     gnss_tau_s: float = 30.0         # correlation time of the GNSS error along the track (the filter's bias state)
     cross_track_tau_s: float = 30.0  # ... and across it, for the branch evidence
-    correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias ...
+    correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias (receivers: most) ...
     learn_correlation: bool = True   # ... learned from the fixes' autocorrelation (False: the prior only)
     along_track_bias: bool = True    # the filter carries that slow error along the track as a state
     map_std_m: float = 0.3           # the map centreline's own (slowly varying) error
@@ -203,7 +204,8 @@ class NetworkEstimator(TrackEstimator):
         tau_b, var_b = self.net.gnss_tau_s, self._bias_var()
         for h in self.hyps:
             d0 = h.state.s
-            h.state = self._braked_to_a_stand(h.state, kalman.predict_biased(h.state, t, cfg, tau_b, var_b))
+            var_h = self._bias_model(h, var_b)   # may widen h.state's P[b, b] first
+            h.state = self._braked_to_a_stand(h.state, kalman.predict_biased(h.state, t, cfg, tau_b, var_h))
             if self._one_way and self._wrong_way(h):
                 # evidence per metre driven, not per fix: standing still says nothing
                 h.log_w -= self.net.wrong_way_log_odds_per_m * abs(h.state.s - d0)
@@ -335,7 +337,7 @@ class NetworkEstimator(TrackEstimator):
         self.lost_reason = ''
         self._unfit = []
         # what the fixes' errors were like before (an inertial drift, say) says nothing now
-        self._corr_sums, self._corr_prev = (0.0, 0.0, 0.0, 0.0), None
+        self._corr_sums, self._corr_prev = (0.0, 0.0, 0.0), None
         self._normalise()
 
     _started = False
@@ -441,7 +443,14 @@ class NetworkEstimator(TrackEstimator):
 
     def _gnss_update(self, t: float, fix: Fix) -> None:
         self._last_xy = (fix.x, fix.y)
-        self._last_fix_var = fix.mean_variance(self.config.filter.var_s)
+        var = fix.mean_variance(self.config.filter.var_s)
+        prev = self._last_fix_var
+        # the receiver's variance for the bias model: up at once (a receiver leaving RTK),
+        # down over ~10 s, so a covariance that jitters from fix to fix does not make the
+        # bias look freshly unknown at every fix
+        self._last_fix_var = var if prev is None or var >= prev else \
+            var + (prev - var) * math.exp(-max(t - self._last_fix_var_t, 0.0) / 10.0)
+        self._last_fix_var_t = t
         cfg = self.config.filter
         share = self._share   # one model of this receiver for every hypothesis of this fix
         floor = self.config.min_fix_std_m ** 2
@@ -488,7 +497,7 @@ class NetworkEstimator(TrackEstimator):
         if taken:
             self._last_fix_t = t
             self._unfit = []
-            self._learn_correlation(t, top_hit)
+            self._learn_correlation(t, fix, top_hit)
         else:
             self._unfitting(t, fix)
         if top_rejected:
@@ -522,21 +531,58 @@ class NetworkEstimator(TrackEstimator):
 
     @property
     def _share(self) -> float:
-        """The share of a fix's cross-track variance that is slow bias: the lag-1
-        autocorrelation of the best hypothesis' offsets about their mean (about 0 for
-        white fixes, near 1 for a receiver whose error stays for tens of seconds),
-        blended with the configured prior until enough fixes have been seen. About
-        the mean: a constant offset (a wrong parallel track) is not correlation."""
-        n, sx, sxx, sxy = self._corr_sums
+        """The share of a fix's cross-track variance that is slow bias, from the fixes'
+        variogram: successive offsets of the best hypothesis differ by the white part
+        only (the slow part hardly moves in 0.1-1 s), so the mean of d^2 / (V1 + V2), V
+        the fixes' own variances, is the white share. No mean is taken, so an error that
+        stays for longer than the window is still seen as correlated (an autocorrelation
+        about a window's mean is not), and a constant offset (a wrong parallel track) is
+        not counted as correlation either. Blended with the configured prior until enough
+        pairs have been seen; less three standard errors, so white fixes give 0."""
+        n, sq, sqq = self._corr_sums
         prior = self.net.correlated_share
         if n < 2.0 or not self.net.learn_correlation:
             return prior
-        m = sx / n
-        var, cov = sxx / n - m * m, sxy / n - m * m
-        # less two standard errors of an autocorrelation (1/sqrt(n)): white fixes give 0
-        rho = min(max(cov / var - 2.0 / math.sqrt(n), 0.0), 0.95) if var > 1e-12 else prior
+        white = sq / n
+        se = math.sqrt(max(sqq / n - white * white, 0.0) / n)
+        share = min(max(1.0 - white - 3.0 * se, 0.0), 0.95)
         n_prior = 10.0
-        return (n_prior * prior + n * rho) / (n_prior + n)
+        return (n_prior * prior + n * share) / (n_prior + n)
+
+    @staticmethod
+    def _bias_model(h: Hypothesis, var_b: float) -> float:
+        """var_b for h's prediction, h's P[b, b] first brought to it. When the bias model's
+        stationary variance rises (the share learned from the fixes, a receiver leaving RTK),
+        the rise is added at once: a bias just learned to exist is not known to within what
+        was assumed before, and the Gauss-Markov noise alone would take a correlation time
+        to say so. When it falls below P[b, b], b is scaled into what the
+        model now allows (row and column of P, and b held within 3 sigma): fixes shown to be
+        white leave no slow error to excuse."""
+        ref, h.bias_model_var = h.bias_model_var, var_b
+        P = h.state.P
+        if ref < 0.0 or P.shape[0] <= kalman.B:
+            return var_b
+        Pbb = P[kalman.B, kalman.B]
+        if var_b > ref:
+            # the fixes so far were averaged into s as if that part of them were white: s
+            # carries the bias it missed (its error is b's, of the opposite sign), while s + b,
+            # what the fixes measure, stays as well known as it was
+            rise = var_b - ref
+            P = P.copy()
+            P[kalman.S, kalman.S] += rise
+            P[kalman.B, kalman.B] += rise
+            P[kalman.S, kalman.B] -= rise
+            P[kalman.B, kalman.S] -= rise
+            h.state = FilterState(h.state.t, h.state.x, P)
+        elif Pbb > var_b:
+            k = math.sqrt(var_b / Pbb)
+            P, x = P.copy(), h.state.x.copy()
+            P[kalman.B, :] *= k
+            P[:, kalman.B] *= k
+            lim = 3.0 * math.sqrt(var_b)
+            x[kalman.B] = min(max(x[kalman.B], -lim), lim)
+            h.state = FilterState(h.state.t, x, P)
+        return var_b
 
     def _bias_var(self) -> float:
         """Stationary variance of the fixes' slow error along the track: the learned share of
@@ -547,23 +593,27 @@ class NetworkEstimator(TrackEstimator):
         return self._share * var + self.net.map_std_m ** 2
 
     _last_fix_var: float | None = None
-    _corr_sums = (0.0, 0.0, 0.0, 0.0)
-    _corr_prev: tuple[float, float] | None = None
+    _last_fix_var_t = -math.inf
+    _corr_sums = (0.0, 0.0, 0.0)
+    _corr_prev: tuple[float, float, float] | None = None
 
-    def _learn_correlation(self, t: float, hit: tuple[float, Projection, PathLeg] | None) -> None:
-        """Accumulate the lag-1 statistics of the best hypothesis' cross-track offsets."""
+    def _learn_correlation(self, t: float, fix: Fix, hit: tuple[float, Projection, PathLeg] | None) -> None:
+        """Accumulate the variogram of the best hypothesis' cross-track offsets: each pair of
+        successive fixes gives q = d^2 / (V1 + V2), about 1 for white fixes and about 0 for a
+        slow error (capped at 9: a multipath jump is one pair, not a change of receiver)."""
         if hit is None:
             return
-        offset = hit[1].lateral_m * hit[2].direction
+        proj = hit[1]
+        offset = proj.lateral_m * hit[2].direction
+        var = max(fix.variance_along(-proj.uy, proj.ux, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
         prev = self._corr_prev
-        self._corr_prev = (t, offset)
+        self._corr_prev = (t, offset, var)
         if prev is None or t - prev[0] > 1.5:
             return
-        keep = math.exp(-(t - prev[0]) / 20.0)  # an exponential window of ~20 s
-        n, sx, sxx, sxy = self._corr_sums
-        self._corr_sums = (keep * n + 1.0, keep * sx + 0.5 * (offset + prev[1]),
-                           keep * sxx + 0.5 * (offset * offset + prev[1] * prev[1]),
-                           keep * sxy + offset * prev[1])
+        q = min((offset - prev[1]) ** 2 / (var + prev[2]), 9.0)
+        keep = math.exp(-(t - prev[0]) / 60.0)  # an exponential window of ~60 s
+        n, sq, sqq = self._corr_sums
+        self._corr_sums = (keep * n + 1.0, keep * sq + q, keep * sqq + q * q)
 
     def _track_slope(self, track_id: str, fixes: list[tuple[float, Fix]],
                      min_scatter_var: float = 0.0) -> tuple[float, float]:

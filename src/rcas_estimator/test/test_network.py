@@ -345,19 +345,22 @@ def drive_parallel(net, track, direction, seed, running_side, std_m, tau_s, whit
 
 def test_running_side_keeps_a_leaning_receiver_on_its_track(net):
     # 'parallel' and 'approach' are a double-track pair 4 m apart; right-hand running drives
-    # 'parallel' towards +s. A city receiver (2 m over 30 s) that leans towards 'approach'
-    # for a while put the estimate there; knowing the running side, hardly ever.
+    # 'parallel' towards +s. A receiver of 3 m over 30 s that leans towards 'approach' for a
+    # while puts the estimate there; knowing the running side, hardly ever. (The city's 2 m
+    # receiver no longer does, its correlation learned: off 0.002 of the time without a side.)
     assert net.running_directions('right')['parallel'] == 1
     off = {}
     for side in ('', 'right'):
-        runs = [drive_parallel(net, 'parallel', 1, seed, side, 2.0, 30.0, 0.5, 50.0) for seed in range(20)]
+        runs = [drive_parallel(net, 'parallel', 1, seed, side, 3.0, 30.0, 0.5, 50.0) for seed in range(20)]
         off[side] = float(np.mean([1.0 - np.mean(r[50:]) for r in runs]))
         ended_off = sum(1 for r in runs if not all(r[-50:]))
         if side:
             assert ended_off == 0           # every run back on its own track for the last 5 s
         else:
-            assert ended_off >= 3
-    assert off[''] > 0.15 and off['right'] < 0.02     # measured: 0.19 and 0.00
+            assert ended_off >= 2           # measured 3 of 20
+    assert off[''] > 0.08 and off['right'] < 0.02     # measured: 0.11 and 0.00
+    city = [drive_parallel(net, 'parallel', 1, seed, '', 2.0, 30.0, 0.5, 50.0) for seed in range(20)]
+    assert float(np.mean([1.0 - np.mean(r[50:]) for r in city])) < 0.02
 
 
 def test_running_side_yields_to_fixes_that_can_tell(net):
