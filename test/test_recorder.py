@@ -23,6 +23,23 @@ LEADER = 1002
 WINDOW_S = 6.0
 
 
+def approach_m(t: float) -> float:
+    """Where the probe tram is t s after the start: 3 s standing at 200 m, then up to 10 m/s at
+    1.2 m/s^2 towards the leader and a 1.5 m/s^2 stop at 390 m. (Fixes without scatter are
+    taken for a slow bias, and their differences trusted: a step of the speed would be
+    rejected, as no tram makes one.)"""
+    v, a_up, a_down, stop = 10.0, 1.2, 1.5, 390.0
+    t = max(t - 3.0, 0.0)
+    t_up, d_up, d_down = v / a_up, v * v / (2.0 * a_up), v * v / (2.0 * a_down)
+    t_brake = t_up + (stop - 200.0 - d_up - d_down) / v
+    if t < t_up:
+        return 200.0 + 0.5 * a_up * t * t
+    if t < t_brake:
+        return 200.0 + d_up + v * (t - t_up)
+    tb = min(t - t_brake, v / a_down)
+    return stop - d_down + v * tb - 0.5 * a_down * tb * tb
+
+
 def test_a_warning_window_is_kept_and_replays_to_the_same_warning(tmp_path):
     track = load_map(default_map_path())
     port = 19100 + os.getpid() % 400
@@ -44,9 +61,8 @@ def test_a_warning_window_is_kept_and_replays_to_the_same_warning(tmp_path):
         warned_at = None
         while time.time() - t0 < 40.0 and (warned_at is None or time.time() < warned_at + WINDOW_S + 2.0):
             now = time.time()
-            if now >= next_fix:               # 3 s standing, then 10 m/s towards the leader (to s = 390 m)
-                s_m = 200.0 + min(max(now - t0 - 3.0, 0.0) * 10.0, 190.0)
-                fixes.publish(fix_on_track(track, 'depot_1', s_m, now))
+            if now >= next_fix:
+                fixes.publish(fix_on_track(track, 'depot_1', approach_m(now - t0), now))
                 next_fix += 0.1
             leader.tick(now)
             ex.spin_once(timeout_sec=0.005)

@@ -83,14 +83,14 @@ def test_tshark_dissects_our_cams_and_denms_with_the_values_we_sent(tmp_path):
         gdt = int(r['cam.generationDeltaTime'])
         candidates = [s for k in (gdt, (gdt - 100) % 65536) for s in by_gdt.get(k, [])]
         assert candidates, f'no estimate near generationDeltaTime {gdt}'
-        # the estimate of this 100 ms or the one before: the one whose position the CAM carries
-        # (by latitude alone two ticks 2 cm apart on an ENE track can tie)
-        best = min(candidates, key=lambda s: abs(s.latitude_deg * 1e7 - int(r['its.latitude']))
-                   + abs(s.longitude_deg * 1e7 - int(r['its.longitude'])))
-        assert int(r['its.latitude']) == pytest.approx(best.latitude_deg * 1e7, abs=0.5)
-        assert int(r['its.longitude']) == pytest.approx(best.longitude_deg * 1e7, abs=0.5)
+        # the estimate of this 100 ms or the one before whose position the CAM carries, within
+        # the ETSI resolution (standing, both ticks can: 3 mm apart, the speed tells them apart)
+        lat, lon = int(r['its.latitude']), int(r['its.longitude'])
+        fits = [s for s in candidates if abs(s.latitude_deg * 1e7 - lat) <= 0.5 and abs(s.longitude_deg * 1e7 - lon) <= 0.5]
+        assert fits, (lat, lon, [(s.latitude_deg, s.longitude_deg) for s in candidates])
         # a CAM's speed is a magnitude: a noisy estimate just below zero at standstill goes out as 0
-        assert int(r['its.speedValue']) == pytest.approx(max(best.speed_mps, 0.0) * 100, abs=0.5)
+        assert any(int(r['its.speedValue']) == pytest.approx(max(s.speed_mps, 0.0) * 100, abs=0.5) for s in fits), \
+            (r['its.speedValue'], [s.speed_mps for s in fits])
         matched += 1
     assert matched == len(cams)
 

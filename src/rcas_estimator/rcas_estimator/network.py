@@ -47,6 +47,7 @@ acceleration are held within a tram's physical limits, s within its path.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -124,7 +125,8 @@ class NetworkConfig:
     gnss_tau_s: float = 30.0         # correlation time of the GNSS error along the track (the filter's bias state)
     cross_track_tau_s: float = 30.0  # ... and across it, for the branch evidence
     correlated_share: float = 0.0    # prior share of a fix's variance that is that slow bias (receivers: most) ...
-    learn_correlation: bool = True   # ... learned from the fixes' autocorrelation (False: the prior only)
+    learn_correlation: bool = True   # ... learned from the fixes' variogram (False: the prior only)
+    learn_tau: bool = True           # the two correlation times learned from it too (False: as configured)
     along_track_bias: bool = True    # the filter carries that slow error along the track as a state
     map_std_m: float = 0.3           # the map centreline's own (slowly varying) error
     reexamine_after_s: float = 3.0   # a sensor gated out this long in a row (self-consistent) widens P
@@ -146,6 +148,8 @@ class NetworkConfig:
 
 
 BIRTH_VAR_S_M2 = 1.0   # where two tracks' places along them may differ (their geometry)
+TAU_LAG_S = 5.0        # the lag of the variogram the correlation time is learned from ...
+TAU_RANGE_S = (5.0, 120.0)   # ... within these bounds
 
 
 class NetworkEstimator(TrackEstimator):
@@ -158,6 +162,7 @@ class NetworkEstimator(TrackEstimator):
         super().__init__(track_map, replace(config, track_id=''))
         self.net = network
         self.hyps: list[Hypothesis] = []
+        self._lagged: deque[tuple[float, float, float]] = deque()   # (t, offset, var) of the last TAU_LAG_S
         self.known_direction = config.direction if config.track_id else 0
         self.start_track = config.track_id
         self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})  # shown from 0
@@ -201,7 +206,7 @@ class NetworkEstimator(TrackEstimator):
             else:
                 self._initialise(t, values[GNSS])
             return 1
-        tau_b, var_b = self.net.gnss_tau_s, self._bias_var()
+        tau_b, var_b = self._tau_along, self._bias_var()
         for h in self.hyps:
             d0 = h.state.s
             var_h = self._bias_model(h, var_b)   # may widen h.state's P[b, b] first
@@ -338,6 +343,7 @@ class NetworkEstimator(TrackEstimator):
         self._unfit = []
         # what the fixes' errors were like before (an inertial drift, say) says nothing now
         self._corr_sums, self._corr_prev = (0.0, 0.0, 0.0), None
+        self._lag_sums, self._lagged = (0.0, 0.0), deque()
         self._normalise()
 
     _started = False
@@ -517,7 +523,7 @@ class NetworkEstimator(TrackEstimator):
         if h.bias_var < 0.0:
             b, Pb = 0.0, corr
         else:
-            phi = math.exp(-max(t - h.bias_t, 0.0) / self.net.cross_track_tau_s)
+            phi = math.exp(-max(t - h.bias_t, 0.0) / self._tau_cross)
             b, Pb = phi * h.bias, phi * phi * h.bias_var + (1.0 - phi * phi) * corr
             # held within what the bias model now allows: once the fixes have shown
             # themselves white, an offset absorbed at the start is no longer excused
@@ -608,12 +614,57 @@ class NetworkEstimator(TrackEstimator):
         var = max(fix.variance_along(-proj.uy, proj.ux, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
         prev = self._corr_prev
         self._corr_prev = (t, offset, var)
+        self._learn_lag(t, offset, var)
         if prev is None or t - prev[0] > 1.5:
             return
         q = min((offset - prev[1]) ** 2 / (var + prev[2]), 9.0)
         keep = math.exp(-(t - prev[0]) / 60.0)  # an exponential window of ~60 s
         n, sq, sqq = self._corr_sums
         self._corr_sums = (keep * n + 1.0, keep * sq + q, keep * sqq + q * q)
+
+    _lag_sums = (0.0, 0.0)
+
+    def _learn_lag(self, t: float, offset: float, var: float) -> None:
+        """Accumulate the variogram at TAU_LAG_S: q = d^2 / (V1 + V2) of offsets that far apart."""
+        lagged = self._lagged
+        lagged.append((t, offset, var))
+        while len(lagged) > 1 and lagged[1][0] <= t - TAU_LAG_S:
+            lagged.popleft()
+        t0, off0, var0 = lagged[0]
+        if not TAU_LAG_S <= t - t0 <= TAU_LAG_S + 1.0:
+            return
+        q = min((offset - off0) ** 2 / (var + var0), 9.0)
+        keep = math.exp(-max(t - self._lag_t, 0.0) / 120.0)   # an exponential window of ~2 min
+        n, sq = self._lag_sums
+        self._lag_sums, self._lag_t = (keep * n + 1.0, keep * sq + q), t
+
+    _lag_t = -math.inf
+
+    @property
+    def _tau_learned(self) -> float | None:
+        """The correlation time of the fixes' slow error, from the variogram at TAU_LAG_S and at
+        one fix (the white share w): gamma(L) = w + (1 - w)(1 - exp(-L / tau)). None until 30 s
+        of pairs are in, and where the slow part is too small to tell (w > 0.7)."""
+        n1, sq1, _ = self._corr_sums
+        n, sq = self._lag_sums
+        if not (self.net.learn_correlation and self.net.learn_tau) or n1 < 2.0 or n < 300.0:
+            return None
+        white = min(sq1 / n1, 1.0)
+        if white > 0.7:
+            return None
+        rho = 1.0 - (sq / n - white) / (1.0 - white)
+        rho = min(max(rho, math.exp(-TAU_LAG_S / TAU_RANGE_S[0])), math.exp(-TAU_LAG_S / TAU_RANGE_S[1]))
+        return -TAU_LAG_S / math.log(rho)
+
+    @property
+    def _tau_along(self) -> float:
+        tau = self._tau_learned
+        return self.net.gnss_tau_s if tau is None else tau
+
+    @property
+    def _tau_cross(self) -> float:
+        tau = self._tau_learned
+        return self.net.cross_track_tau_s if tau is None else tau
 
     def _track_slope(self, track_id: str, fixes: list[tuple[float, Fix]],
                      min_scatter_var: float = 0.0) -> tuple[float, float]:
@@ -766,7 +817,7 @@ class NetworkEstimator(TrackEstimator):
         if not self.hyps:
             return None
         h = max(self.hyps, key=lambda h: h.log_w)
-        st = kalman.predict_biased(h.state, max(t, h.state.t), self.config.filter, self.net.gnss_tau_s,
+        st = kalman.predict_biased(h.state, max(t, h.state.t), self.config.filter, self._tau_along,
                                    self._bias_var())
         st = FilterState(st.t, st.x[:3], st.P[:3, :3])   # the published [s, v, a]
         track_id, s, direction = h.place(st.s)
