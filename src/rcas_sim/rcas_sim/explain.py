@@ -5,7 +5,8 @@
 
 The task is run again from its spec (``OUT/tasks/task_SEED.json``): the run without the
 system for the conflict and its last moment, then the run with it up to the conflict,
-watching the tram that ran into the other. Per tick it prints the truth (speed,
+watching the tram that ran into the other (and, at a merge, the other one too: either of
+the two may be the one that should have stopped). Per tick it prints the truth (speed,
 acceleration, gap to the tram ahead, whether the driver attends to it), the estimate, the
 age of the last CAM heard from the tram ahead, and the decision's terms. The numbers to
 read: the decision's gap against the true one, and its margin at the last moment.
@@ -38,6 +39,7 @@ class Explanation:
     collided: bool           # with the system
     rows: tuple[WatchRow, ...]
     judged_on: str = 'without'   # the run the last moment comes from (scoring.judged)
+    other_rows: tuple[WatchRow, ...] = ()   # the other tram's ticks (a flank: both judge the merge)
 
     @property
     def lead_s(self) -> float:
@@ -64,12 +66,17 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
                          + (f' at or after {t - 1.0:.1f} s' if t is not None else ''))
     c = found[0]
     watch: dict[int, list[WatchRow]] = {tram: []}
+    if c['kind'] == 'flank':
+        watch[c['other']] = []
     with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 15.0, watch=watch,
                            pairs=[c])   # (15 s: where the tram ahead is when mine would stand)
     # as the sweep's conflicts.csv has it
     warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(ChainConfig.from_file()))
-    rows = tuple(r for r in watch[tram] if c['t'] - window_s <= r.t < c['t'] + 1.0 - 1e-6)
-    return Explanation(spec, tram, c['other'], c['t'], c['kind'], last, warned_at, collided, rows, judged_on)
+    def window(rows: list[WatchRow]) -> tuple[WatchRow, ...]:
+        return tuple(r for r in rows if c['t'] - window_s <= r.t < c['t'] + 1.0 - 1e-6)
+
+    return Explanation(spec, tram, c['other'], c['t'], c['kind'], last, warned_at, collided, window(watch[tram]),
+                       judged_on, window(watch.get(c['other'], [])))
 
 
 def _f(x: float, digits: int = 1) -> str:
@@ -84,20 +91,13 @@ def _judged(r: WatchRow) -> str:
             f'({_f(r.judged_cam_speed_mps)}, {_f(r.judged_cam_accel_mps2)}, {_f(r.judged_cam_age_s)} s)')
 
 
-def table(e: Explanation, every_s: float = 0.5) -> str:
-    """The explanation as text: a header and a row per ``every_s`` (every tick within 1 s of
-    the last moment and of the first warning)."""
-    head = (f'seed {e.spec.seed}: tram {e.tram} ran into {e.other} ({e.kind}) at {e.t:.1f} s without the system; '
-            f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
-            f'{"collided" if e.collided else "no collision"} with it'
-            + ('; the last moment is the run with the system\'s (the trams were elsewhere in it)'
-               if e.judged_on == 'with' else ''))
-    lines = [head, '| t | v | a | gap | attends | est track | est v | est a | p | σ_s | CAM age | level | '
-                   'judged gap | margin | d_br | reaction | d_s+widen | status | ahead on | its est | its CAM on (off mine) | '
-                   'judged tram: v, a (its CAM v, a, age) |',
+def _rows(rows: tuple[WatchRow, ...], keys: list[float], every_s: float) -> list[str]:
+    """A watched tram's ticks as table lines: a row per ``every_s``, every tick within 1 s of keys."""
+    lines = ['| t | v | a | gap | attends | est track | est v | est a | p | σ_s | CAM age | level | '
+             'judged gap | margin | d_br | reaction | d_s+widen | status | ahead on | its est | its CAM on (off mine) | '
+             'judged tram: v, a (its CAM v, a, age) |',
              '|' + '---|' * 22]
-    keys = [x for x in (e.last_moment_s, e.warned_at_s) if math.isfinite(x)]
-    for r in e.rows:
+    for r in rows:
         near = any(abs(r.t - k) <= 1.0 + 1e-9 for k in keys)
         if not near and abs(r.t / every_s - round(r.t / every_s)) > 1e-6:
             continue
@@ -108,6 +108,22 @@ def table(e: Explanation, every_s: float = 0.5) -> str:
             f'| {_f(r.judged_gap_m)} | {_f(r.margin_m)} | {_f(r.braking_m)} | {_f(r.reaction_m)} | {_f(r.safety_m)} '
             f'| {r.status} | {r.ahead_track} | {r.ahead_est_track} | {r.cam_track} ({_f(r.cam_offset_m)}) '
             f'| {_judged(r)} |')
+    return lines
+
+
+def table(e: Explanation, every_s: float = 0.5) -> str:
+    """The explanation as text: a header and a row per ``every_s`` (every tick within 1 s of
+    the last moment and of the first warning)."""
+    head = (f'seed {e.spec.seed}: tram {e.tram} ran into {e.other} ({e.kind}) at {e.t:.1f} s without the system; '
+            f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
+            f'{"collided" if e.collided else "no collision"} with it'
+            + ('; the last moment is the run with the system\'s (the trams were elsewhere in it)'
+               if e.judged_on == 'with' else ''))
+    keys = [x for x in (e.last_moment_s, e.warned_at_s) if math.isfinite(x)]
+    lines = [head, *_rows(e.rows, keys, every_s)]
+    if e.other_rows:
+        lines += ['', f'tram {e.other}, the other one at the merge, in the same ticks:',
+                  *_rows(e.other_rows, keys, every_s)]
     return '\n'.join(lines)
 
 

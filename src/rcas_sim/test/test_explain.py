@@ -54,3 +54,26 @@ def test_a_conflict_explained_tick_by_tick(ostrava, tmp_path):
     assert main(['--out', str(tmp_path), '--seed', '6', '--tram', '10111', '--window-s', '2']) == 0
     with pytest.raises(ValueError, match='ran into no tram'):
         explain(track_map, lines, SPEC, 10005)
+
+
+# lines 4 and 8, a signal run at every red: tram 10012 runs into 10106 at a merge at 77.7 s
+FLANK = TaskSpec(seed=4, duration_s=80.0, warmup_s=20.0, refs=('4', '8'),
+                 hazards=Hazards(runs_signal_per_red=1.0, runs_signal_per_h=30.0))
+
+
+def test_a_flank_explained_from_both_trams(ostrava):
+    # at a merge either tram may be the one that should have stopped: both are watched
+    track_map, lines = ostrava
+    e = explain(track_map, lines, FLANK, 10012, window_s=6.0)
+    assert (e.tram, e.other, e.kind, e.t) == (10012, 10106, 'flank', 77.7)
+    assert len(e.rows) == len(e.other_rows) == 70
+    assert [r.t for r in e.rows] == [r.t for r in e.other_rows]
+    # the other tram's own truth and decision: it stood at its signal, then moved off at 75 s
+    assert all(r.speed_mps == 0.0 for r in e.other_rows if r.t < 74.5)
+    assert any(r.speed_mps > 1.0 for r in e.other_rows)
+    assert any(r.judged_other == 10012 for r in e.other_rows)
+    text = table(e)
+    assert 'tram 10106, the other one at the merge, in the same ticks:' in text
+    assert text.count('| t | v | a |') == 2
+    # a rear conflict watches only the tram that ran in
+    assert explain(track_map, lines, SPEC, 10111, window_s=2.0).other_rows == ()
