@@ -56,10 +56,12 @@ def spec_of(task: dict) -> TaskSpec:
 
 
 def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
-            window_s: float = 10.0) -> Explanation:
+            window_s: float = 10.0, config: ChainConfig | None = None) -> Explanation:
     """Run the task again and watch ``tram`` in its conflict (the first one it ran into at or
-    after ``t - 1`` s; the first of the task when ``t`` is None)."""
-    without = run_task(track_map, lines, spec, system=False)
+    after ``t - 1`` s; the first of the task when ``t`` is None). ``config``: the trams' chain
+    (default the bundled tram.yaml's), as :func:`rcas_sim.scoring.run_pair` takes it."""
+    config = config or ChainConfig.from_file()
+    without = run_task(track_map, lines, spec, system=False, config=config)
     found = [c for c in without.conflicts if c['tram'] == tram and (t is None or c['t'] >= t - 1.0)]
     if not found:
         raise ValueError(f'tram {tram} ran into no tram in the task of seed {spec.seed}'
@@ -69,9 +71,9 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
     if c['kind'] == 'flank':
         watch[c['other']] = []
     with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 15.0, watch=watch,
-                           pairs=[c])   # (15 s: where the tram ahead is when mine would stand)
+                           pairs=[c], config=config)   # (15 s: where the tram ahead is when mine would stand)
     # as the sweep's conflicts.csv has it
-    warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(ChainConfig.from_file()))
+    warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(config))
     def window(rows: list[WatchRow]) -> tuple[WatchRow, ...]:
         return tuple(r for r in rows if c['t'] - window_s <= r.t < c['t'] + 1.0 - 1e-6)
 

@@ -32,12 +32,15 @@ def _network() -> tuple[Any, list]:
     return track_map, city_lines(track_map)
 
 
-def run_pair(spec: TaskSpec) -> dict[str, Any]:
-    """One task, both runs, scored: what a worker returns (plain values)."""
+def run_pair(spec: TaskSpec, config: ChainConfig | None = None) -> dict[str, Any]:
+    """One task, both runs, scored: what a worker returns (plain values). ``config``: the
+    trams' chain (default the bundled tram.yaml's), which the scoring's braking is too."""
     track_map, lines = _network()
-    without = run_task(track_map, lines, spec, system=False)
-    with_system = run_task(track_map, lines, spec, system=True, given=without.applied, pairs=without.conflicts)
-    return score(spec, with_system, without)
+    config = config or ChainConfig.from_file()
+    without = run_task(track_map, lines, spec, system=False, config=config)
+    with_system = run_task(track_map, lines, spec, system=True, given=without.applied, pairs=without.conflicts,
+                           config=config)
+    return score(spec, with_system, without, config)
 
 
 def _hazards_of(hazards: list, station: int, t0: float, t1: float) -> list[str]:
@@ -74,10 +77,11 @@ def judged(c: dict[str, Any], with_system: Any, stopping_m) -> tuple[float, bool
     return t_w, collided, last, 'with'
 
 
-def score(spec: TaskSpec, with_system: Any, without: Any) -> dict[str, Any]:
-    """The task's conflicts matched with the run with the system, its alerts classified."""
+def score(spec: TaskSpec, with_system: Any, without: Any, config: ChainConfig | None = None) -> dict[str, Any]:
+    """The task's conflicts matched with the run with the system, its alerts classified; the
+    last moments by the braking of ``config``, the chain the runs had (default tram.yaml's)."""
     hazards = with_system.hazards
-    stopping_m = stopping_of(ChainConfig.from_file())
+    stopping_m = stopping_of(config or ChainConfig.from_file())
     conflicts = []
     for c in without.conflicts:
         t_w, collided, last, judged_on = judged(c, with_system, stopping_m)
