@@ -6,7 +6,10 @@
 The task is run again from its spec (``OUT/tasks/task_SEED.json``): the run without the
 system for the conflict and its last moment, then the run with it up to the conflict,
 watching the tram that ran into the other (and, at a merge, the other one too: either of
-the two may be the one that should have stopped). Per tick it prints the truth (speed,
+the two may be the one that should have stopped), as far as the sweep looks for the same
+two trams colliding with the system (a minute). The ticks shown end at that collision, if
+there is one (a warning elsewhere may have put it later), else at the run without's. Per
+tick it prints the truth (speed,
 acceleration, gap to the tram ahead, whether the driver attends to it), the estimate, the
 age of the last CAM heard from the tram ahead, and the decision's terms. The numbers to
 read: the decision's gap against the true one, and its margin at the last moment.
@@ -22,7 +25,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rcas_sim.scoring import judged
+from rcas_sim.scoring import CONFLICT_WINDOW_S, judged
 from rcas_sim.chain import ChainConfig
 from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task, stopping_of
 
@@ -40,6 +43,7 @@ class Explanation:
     rows: tuple[WatchRow, ...]
     judged_on: str = 'without'   # the run the last moment comes from (scoring.judged)
     other_rows: tuple[WatchRow, ...] = ()   # the other tram's ticks (a flank: both judge the merge)
+    collided_at_s: float = math.nan         # the same two trams' collision with the system (nan: none)
 
     @property
     def lead_s(self) -> float:
@@ -70,15 +74,22 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
     watch: dict[int, list[WatchRow]] = {tram: []}
     if c['kind'] == 'flank':
         watch[c['other']] = []
-    with_system = run_task(track_map, lines, spec, given=without.applied, until_s=c['t'] + 15.0, watch=watch,
-                           pairs=[c], config=config)   # (15 s: where the tram ahead is when mine would stand)
+    # as long as the sweep looks for the same two trams colliding with the system (a warning
+    # elsewhere may have delayed them), and 15 s on: where the tram ahead is when mine would stand
+    with_system = run_task(track_map, lines, spec, given=without.applied, watch=watch, pairs=[c], config=config,
+                           until_s=c['t'] + max(CONFLICT_WINDOW_S + 1.0, 15.0))
     # as the sweep's conflicts.csv has it
     warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(config))
+    pair = {c['tram'], c['other']}
+    hit = next((e.t for e in with_system.collisions
+                if {e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S), math.nan)
+    t_end = hit if math.isfinite(hit) else c['t']   # the ticks up to the collision with the system, if any
+
     def window(rows: list[WatchRow]) -> tuple[WatchRow, ...]:
-        return tuple(r for r in rows if c['t'] - window_s <= r.t < c['t'] + 1.0 - 1e-6)
+        return tuple(r for r in rows if t_end - window_s <= r.t < t_end + 1.0 - 1e-6)
 
     return Explanation(spec, tram, c['other'], c['t'], c['kind'], last, warned_at, collided, window(watch[tram]),
-                       judged_on, window(watch.get(c['other'], [])))
+                       judged_on, window(watch.get(c['other'], [])), hit)
 
 
 def _f(x: float, digits: int = 1) -> str:
@@ -118,7 +129,7 @@ def table(e: Explanation, every_s: float = 0.5) -> str:
     the last moment and of the first warning)."""
     head = (f'seed {e.spec.seed}: tram {e.tram} ran into {e.other} ({e.kind}) at {e.t:.1f} s without the system; '
             f'last moment {_f(e.last_moment_s)} s, warned {_f(e.warned_at_s)} s, lead {_f(e.lead_s)} s, '
-            f'{"collided" if e.collided else "no collision"} with it'
+            + (f'collided at {e.collided_at_s:.1f} s with it' if e.collided else 'no collision with it')
             + ('; the last moment is the run with the system\'s (the trams were elsewhere in it)'
                if e.judged_on == 'with' else ''))
     keys = [x for x in (e.last_moment_s, e.warned_at_s) if math.isfinite(x)]
