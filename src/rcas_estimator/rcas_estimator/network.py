@@ -24,7 +24,8 @@ GNSS errors are not white: a receiver's error stays much the same for tens of
 seconds. So the cross-track offset of the fixes from each hypothesis' track
 is judged against a slowly varying bias (first-order Gauss-Markov,
 ``gnss_tau_s``, carrying ``correlated_share`` of the fix variance plus the
-map's own error), not as independent evidence per fix: a constant offset says
+map's own error; the share and the correlation time are learned from the fixes,
+:mod:`rcas_estimator.receiver`), not as independent evidence per fix: a constant offset says
 nothing about which leg is right; an offset that changes as the legs diverge
 does. A fix reports its own covariance (RTK: centimetres), so good fixes
 decide a branch within metres and poor ones do not decide it at all.
@@ -47,7 +48,6 @@ acceleration are held within a tram's physical limits, s within its path.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -57,6 +57,7 @@ from rcas_estimator import kalman
 from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix, Place,
                                       TrackEstimator, log_normal_cdf, unknown_track_message, widened)
 from rcas_estimator.kalman import FilterConfig, FilterState
+from rcas_estimator.receiver import ReceiverModel
 
 CHI2_1DOF = 10.83  # p = 0.001
 CHI2_1DOF_SPEED = 6.63  # p = 0.01: a wheel slip partly hidden by noise must not pass
@@ -148,8 +149,6 @@ class NetworkConfig:
 
 
 BIRTH_VAR_S_M2 = 1.0   # where two tracks' places along them may differ (their geometry)
-TAU_LAG_S = 5.0        # the lag of the variogram the correlation time is learned from ...
-TAU_RANGE_S = (5.0, 120.0)   # ... within these bounds
 
 
 class NetworkEstimator(TrackEstimator):
@@ -162,7 +161,7 @@ class NetworkEstimator(TrackEstimator):
         super().__init__(track_map, replace(config, track_id=''))
         self.net = network
         self.hyps: list[Hypothesis] = []
-        self._lagged: deque[tuple[float, float, float]] = deque()   # (t, offset, var) of the last TAU_LAG_S
+        self._receiver = self._new_receiver()
         self.known_direction = config.direction if config.track_id else 0
         self.start_track = config.track_id
         self.counters.update({'branch resets (paper rule)': 0, 'relocalisations': 0, 'hypotheses spawned': 0})  # shown from 0
@@ -342,8 +341,7 @@ class NetworkEstimator(TrackEstimator):
         self.lost_reason = ''
         self._unfit = []
         # what the fixes' errors were like before (an inertial drift, say) says nothing now
-        self._corr_sums, self._corr_prev = (0.0, 0.0, 0.0), None
-        self._lag_sums, self._lagged = (0.0, 0.0), deque()
+        self._receiver = self._new_receiver()
         self._normalise()
 
     _started = False
@@ -458,7 +456,7 @@ class NetworkEstimator(TrackEstimator):
             var + (prev - var) * math.exp(-max(t - self._last_fix_var_t, 0.0) / 10.0)
         self._last_fix_var_t = t
         cfg = self.config.filter
-        share = self._share   # one model of this receiver for every hypothesis of this fix
+        share = self._receiver.share   # one model of this receiver for every hypothesis of this fix
         floor = self.config.min_fix_std_m ** 2
         top = max(self.hyps, key=lambda h: h.log_w)
         top_rejected = False
@@ -535,25 +533,8 @@ class NetworkEstimator(TrackEstimator):
         h.bias, h.bias_var, h.bias_t = b + K * r, (1.0 - K) * Pb, t
         return r * r / S, S
 
-    @property
-    def _share(self) -> float:
-        """The share of a fix's cross-track variance that is slow bias, from the fixes'
-        variogram: successive offsets of the best hypothesis differ by the white part
-        only (the slow part hardly moves in 0.1-1 s), so the mean of d^2 / (V1 + V2), V
-        the fixes' own variances, is the white share. No mean is taken, so an error that
-        stays for longer than the window is still seen as correlated (an autocorrelation
-        about a window's mean is not), and a constant offset (a wrong parallel track) is
-        not counted as correlation either. Blended with the configured prior until enough
-        pairs have been seen; less three standard errors, so white fixes give 0."""
-        n, sq, sqq = self._corr_sums
-        prior = self.net.correlated_share
-        if n < 2.0 or not self.net.learn_correlation:
-            return prior
-        white = sq / n
-        se = math.sqrt(max(sqq / n - white * white, 0.0) / n)
-        share = min(max(1.0 - white - 3.0 * se, 0.0), 0.95)
-        n_prior = 10.0
-        return (n_prior * prior + n * share) / (n_prior + n)
+    def _new_receiver(self) -> ReceiverModel:
+        return ReceiverModel(self.net.correlated_share, self.net.learn_correlation, self.net.learn_tau)
 
     @staticmethod
     def _bias_model(h: Hypothesis, var_b: float) -> float:
@@ -596,74 +577,27 @@ class NetworkEstimator(TrackEstimator):
         if not self.net.along_track_bias:
             return 0.0
         var = self._last_fix_var if self._last_fix_var is not None else self.config.filter.var_s
-        return self._share * var + self.net.map_std_m ** 2
+        return self._receiver.share * var + self.net.map_std_m ** 2
 
     _last_fix_var: float | None = None
     _last_fix_var_t = -math.inf
-    _corr_sums = (0.0, 0.0, 0.0)
-    _corr_prev: tuple[float, float, float] | None = None
-
     def _learn_correlation(self, t: float, fix: Fix, hit: tuple[float, Projection, PathLeg] | None) -> None:
-        """Accumulate the variogram of the best hypothesis' cross-track offsets: each pair of
-        successive fixes gives q = d^2 / (V1 + V2), about 1 for white fixes and about 0 for a
-        slow error (capped at 9: a multipath jump is one pair, not a change of receiver)."""
+        """The best hypothesis' cross-track offset of a taken fix, and its variance, to the
+        receiver model (:mod:`rcas_estimator.receiver`)."""
         if hit is None:
             return
         proj = hit[1]
-        offset = proj.lateral_m * hit[2].direction
         var = max(fix.variance_along(-proj.uy, proj.ux, self.config.filter.var_s), self.config.min_fix_std_m ** 2)
-        prev = self._corr_prev
-        self._corr_prev = (t, offset, var)
-        self._learn_lag(t, offset, var)
-        if prev is None or t - prev[0] > 1.5:
-            return
-        q = min((offset - prev[1]) ** 2 / (var + prev[2]), 9.0)
-        keep = math.exp(-(t - prev[0]) / 60.0)  # an exponential window of ~60 s
-        n, sq, sqq = self._corr_sums
-        self._corr_sums = (keep * n + 1.0, keep * sq + q, keep * sqq + q * q)
-
-    _lag_sums = (0.0, 0.0)
-
-    def _learn_lag(self, t: float, offset: float, var: float) -> None:
-        """Accumulate the variogram at TAU_LAG_S: q = d^2 / (V1 + V2) of offsets that far apart."""
-        lagged = self._lagged
-        lagged.append((t, offset, var))
-        while len(lagged) > 1 and lagged[1][0] <= t - TAU_LAG_S:
-            lagged.popleft()
-        t0, off0, var0 = lagged[0]
-        if not TAU_LAG_S <= t - t0 <= TAU_LAG_S + 1.0:
-            return
-        q = min((offset - off0) ** 2 / (var + var0), 9.0)
-        keep = math.exp(-max(t - self._lag_t, 0.0) / 120.0)   # an exponential window of ~2 min
-        n, sq = self._lag_sums
-        self._lag_sums, self._lag_t = (keep * n + 1.0, keep * sq + q), t
-
-    _lag_t = -math.inf
-
-    @property
-    def _tau_learned(self) -> float | None:
-        """The correlation time of the fixes' slow error, from the variogram at TAU_LAG_S and at
-        one fix (the white share w): gamma(L) = w + (1 - w)(1 - exp(-L / tau)). None until 30 s
-        of pairs are in, and where the slow part is too small to tell (w > 0.7)."""
-        n1, sq1, _ = self._corr_sums
-        n, sq = self._lag_sums
-        if not (self.net.learn_correlation and self.net.learn_tau) or n1 < 2.0 or n < 300.0:
-            return None
-        white = min(sq1 / n1, 1.0)
-        if white > 0.7:
-            return None
-        rho = 1.0 - (sq / n - white) / (1.0 - white)
-        rho = min(max(rho, math.exp(-TAU_LAG_S / TAU_RANGE_S[0])), math.exp(-TAU_LAG_S / TAU_RANGE_S[1]))
-        return -TAU_LAG_S / math.log(rho)
+        self._receiver.add(t, proj.lateral_m * hit[2].direction, var)
 
     @property
     def _tau_along(self) -> float:
-        tau = self._tau_learned
+        tau = self._receiver.tau_s
         return self.net.gnss_tau_s if tau is None else tau
 
     @property
     def _tau_cross(self) -> float:
-        tau = self._tau_learned
+        tau = self._receiver.tau_s
         return self.net.cross_track_tau_s if tau is None else tau
 
     def _track_slope(self, track_id: str, fixes: list[tuple[float, Fix]],
