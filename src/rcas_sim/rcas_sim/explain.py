@@ -25,7 +25,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rcas_sim.scoring import CONFLICT_WINDOW_S, judged
+from rcas_sim.scoring import CONFLICT_WINDOW_S, collided_at, judged
 from rcas_sim.chain import ChainConfig
 from rcas_sim.world import Faults, Hazards, TaskSpec, WatchRow, run_task, stopping_of
 
@@ -75,14 +75,12 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
     if c['kind'] == 'flank':
         watch[c['other']] = []
     # as long as the sweep looks for the same two trams colliding with the system (a warning
-    # elsewhere may have delayed them), and 15 s on: where the tram ahead is when mine would stand
+    # elsewhere may have delayed them; it also covers where the tram ahead is when mine stands)
     with_system = run_task(track_map, lines, spec, given=without.applied, watch=watch, pairs=[c], config=config,
-                           until_s=c['t'] + max(CONFLICT_WINDOW_S + 1.0, 15.0))
+                           until_s=c['t'] + CONFLICT_WINDOW_S + 1.0)
     # as the sweep's conflicts.csv has it
     warned_at, collided, last, judged_on = judged(c, with_system, stopping_of(config))
-    pair = {c['tram'], c['other']}
-    hit = next((e.t for e in with_system.collisions
-                if {e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S), math.nan)
+    hit = collided_at(c, with_system)
     t_end = hit if math.isfinite(hit) else c['t']   # the ticks up to the collision with the system, if any
 
     def window(rows: list[WatchRow]) -> tuple[WatchRow, ...]:

@@ -51,12 +51,18 @@ def matched(c: dict[str, Any], with_system: Any) -> tuple[float, bool]:
     """One conflict of the run without, in the run with the system: the time of its first
     WARNING (to the tram that ran in, or to either tram of a flank conflict; nan: none)
     and whether the same two trams collided."""
-    pair = {c['tram'], c['other']}
     alerted = [w for w in with_system.warnings if c['t'] - CONFLICT_WINDOW_S <= w.t <= c['t'] + 0.5
                and (w.tram == c['tram'] or (c['kind'] == 'flank' and w.tram == c['other']))]
-    collided = any({e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S
-                   for e in with_system.collisions)
-    return (alerted[0].t if alerted else math.nan), collided
+    return (alerted[0].t if alerted else math.nan), math.isfinite(collided_at(c, with_system))
+
+
+def collided_at(c: dict[str, Any], with_system: Any) -> float:
+    """When the conflict's two trams collided in the run with the system, within
+    CONFLICT_WINDOW_S of the run without's collision (a warning elsewhere may have moved it);
+    nan: they did not."""
+    pair = {c['tram'], c['other']}
+    return next((e.t for e in with_system.collisions
+                 if {e.tram, e.other} == pair and abs(e.t - c['t']) <= CONFLICT_WINDOW_S), math.nan)
 
 
 def judged(c: dict[str, Any], with_system: Any, stopping_m) -> tuple[float, bool, float, str]:
