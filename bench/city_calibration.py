@@ -17,15 +17,12 @@ import dataclasses
 import math
 
 import numpy as np
+import yaml
 
 from rcas_estimator.network import NetworkConfig
 from rcas_sim.chain import ChainConfig
 from rcas_sim.scoring import _network
 from rcas_sim.world import TaskSpec, run_task
-
-
-def _value(text: str) -> object:
-    return text == 'True' if text in ('True', 'False') else float(text)
 
 
 def main() -> int:
@@ -35,7 +32,8 @@ def main() -> int:
     parser.add_argument('--warmup-s', type=float, default=30.0)
     parser.add_argument('network', nargs='*', help='NetworkConfig fields, key=value')
     ns = parser.parse_args()
-    fields = {k: _value(v) for k, v in (a.split('=', 1) for a in ns.network)}
+    # values are YAML, as the graph's -p overrides are
+    fields = {k: yaml.safe_load(v) for k, v in (a.split('=', 1) for a in ns.network)}
     config = dataclasses.replace(ChainConfig.from_file(), network=NetworkConfig(**fields))
     track_map, lines = _network()
     rows: list[tuple[float, float, float]] = []
