@@ -12,6 +12,8 @@ returns a new one.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -169,6 +171,34 @@ def with_bias(state: FilterState, var_b: float) -> FilterState:
     P[:3, :3] = state.P[:3, :3]
     P[B, B] = var_b
     return FilterState(state.t, x, P)
+
+
+def rebiased(state: FilterState, var_before: float, var_b: float) -> FilterState:
+    """The state of [s, v, a, b] when the bias model's stationary variance goes from
+    var_before to var_b. A rise is added at once: a bias just learned to exist is not known
+    to within what was assumed before (the Gauss-Markov noise alone would take a correlation
+    time to say so), and the fixes so far were averaged into s as if that part were white,
+    so s carries the bias it missed (its error is b's, of the opposite sign) while s + b,
+    what the fixes measure, stays as well known as it was. A fall below P[b, b] scales b
+    into what the model now allows (its row and column of P, b held within 3 sigma)."""
+    P = state.P
+    if var_b > var_before:
+        rise = var_b - var_before
+        P = P.copy()
+        P[S, S] += rise
+        P[B, B] += rise
+        P[S, B] -= rise
+        P[B, S] -= rise
+        return FilterState(state.t, state.x, P)
+    if P[B, B] > var_b:
+        k = math.sqrt(var_b / P[B, B])
+        P, x = P.copy(), state.x.copy()
+        P[B, :] *= k
+        P[:, B] *= k
+        lim = 3.0 * math.sqrt(var_b)
+        x[B] = min(max(x[B], -lim), lim)
+        return FilterState(state.t, x, P)
+    return state
 
 
 def predict_biased(state: FilterState, t: float, config: FilterConfig, tau_b: float, var_b: float) -> FilterState:

@@ -538,37 +538,11 @@ class NetworkEstimator(TrackEstimator):
 
     @staticmethod
     def _bias_model(h: Hypothesis, var_b: float) -> float:
-        """var_b for h's prediction, h's P[b, b] first brought to it. When the bias model's
-        stationary variance rises (the share learned from the fixes, a receiver leaving RTK),
-        the rise is added at once: a bias just learned to exist is not known to within what
-        was assumed before, and the Gauss-Markov noise alone would take a correlation time
-        to say so. When it falls below P[b, b], b is scaled into what the
-        model now allows (row and column of P, and b held within 3 sigma): fixes shown to be
-        white leave no slow error to excuse."""
+        """var_b for h's prediction, h's state first brought to it (:func:`kalman.rebiased`:
+        the share learned from the fixes, a receiver leaving RTK)."""
         ref, h.bias_model_var = h.bias_model_var, var_b
-        P = h.state.P
-        if ref < 0.0 or P.shape[0] <= kalman.B:
-            return var_b
-        Pbb = P[kalman.B, kalman.B]
-        if var_b > ref:
-            # the fixes so far were averaged into s as if that part of them were white: s
-            # carries the bias it missed (its error is b's, of the opposite sign), while s + b,
-            # what the fixes measure, stays as well known as it was
-            rise = var_b - ref
-            P = P.copy()
-            P[kalman.S, kalman.S] += rise
-            P[kalman.B, kalman.B] += rise
-            P[kalman.S, kalman.B] -= rise
-            P[kalman.B, kalman.S] -= rise
-            h.state = FilterState(h.state.t, h.state.x, P)
-        elif Pbb > var_b:
-            k = math.sqrt(var_b / Pbb)
-            P, x = P.copy(), h.state.x.copy()
-            P[kalman.B, :] *= k
-            P[:, kalman.B] *= k
-            lim = 3.0 * math.sqrt(var_b)
-            x[kalman.B] = min(max(x[kalman.B], -lim), lim)
-            h.state = FilterState(h.state.t, x, P)
+        if ref >= 0.0 and h.state.P.shape[0] > kalman.B:
+            h.state = kalman.rebiased(h.state, ref, var_b)
         return var_b
 
     def _bias_var(self) -> float:

@@ -77,3 +77,23 @@ def test_config_rejects_nonsense():
         FilterConfig(var_s=-1.0)
     with pytest.raises(ValueError, match='predict backwards'):
         kalman.predict(kalman.initial_state(1.0, 0, 0, 0, CFG), 0.5, CFG)
+
+
+def test_a_bias_model_that_changes_moves_p_as_it_should():
+    from rcas_estimator.kalman import B, S, FilterState, rebiased, with_bias
+
+    st = with_bias(FilterState(0.0, np.array([10.0, 5.0, 0.0]), np.diag([0.5, 0.1, 0.2])), 0.09)
+    st = FilterState(0.0, np.append(st.x[:3], 0.4), st.P)
+    # a rise of 3.5 m^2: s and b each that much less known, s + b (what a fix measures) as before
+    up = rebiased(st, 0.09, 3.59)
+    ones = np.array([1.0, 0.0, 0.0, 1.0])
+    assert up.P[S, S] == pytest.approx(0.5 + 3.5) and up.P[B, B] == pytest.approx(0.09 + 3.5)
+    assert ones @ up.P @ ones == pytest.approx(ones @ st.P @ ones)
+    assert np.all(np.linalg.eigvalsh(up.P) >= -1e-12) and np.array_equal(up.x, st.x)
+    # a fall below P[b, b]: b scaled into the new variance and held within 3 sigma of it
+    down = rebiased(up, 3.59, 0.01)
+    assert down.P[B, B] == pytest.approx(0.01) and down.x[B] == pytest.approx(0.3)
+    assert np.all(np.linalg.eigvalsh(down.P) >= -1e-12)
+    assert down.P[S, S] == up.P[S, S]
+    # a fall that P[b, b] is already within: nothing to do
+    assert rebiased(st, 0.2, 0.1) is st
