@@ -852,7 +852,9 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # Creeping up to the signal, stopping short on the best estimate, is judged the
             # same: the widening (3.5-4 m in a city task) is the GNSS's, not the driver's,
             # who stops at the signal he sees within the half metre he needs.
-            level = LEVEL_NONE
+            # Nor does my DENM go out: held by it, a city sweep's drivers moving off at a
+            # merge crept on into it at that speed (seeds 3, 8, 10: 0.4-0.7 m/s for 5-10 s).
+            level, denm = LEVEL_NONE, False
             notes.append(f'{"standing" if v == 0.0 else "creeping"} short of the merge with tram {p.station_id}')
         if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')

@@ -541,6 +541,7 @@ def test_standing_short_of_a_merge_i_am_not_warned_of_a_tram_passing_it(net):
     waiting = Own(100.0, 'straight', foul + 5.0, 0.0, -1, True, position_std_m=3.0)
     d = decide(waiting, 0.0, True, [passing], net, cfg)
     assert d.judged and d.level == LEVEL_NONE and 'standing short of the merge with tram 7' in d.status
+    assert not d.sends_denm     # nor does my DENM go out (held by it, a driver moving off crept on)
     # fouling myself (I overran), I am warned still
     inside = replace(waiting, s_m=foul - 5.0)
     assert decide(inside, 0.0, True, [passing], net, cfg).level == LEVEL_WARNING
@@ -583,6 +584,7 @@ def test_braking_for_a_merge_signal_is_a_planned_stop(net):
     creeping = Own(100.0, 'straight', foul + 2.0, 0.5, -1, True, position_std_m=4.0)
     d = decide(creeping, 0.1, True, [passing], net, cfg)
     assert d.level == LEVEL_NONE and 'creeping short of the merge with tram 7' in d.status
+    assert not d.sends_denm
     # not braking at 7 m/s, 35 m short: t_r and d_br (27 m) stop short only on the best
     # estimate, and a normal stop (18.8 m) still would, widened: a CAUTION (brake now)
     d = decide(replace(braking, s_m=foul + 35.0, accel_mps2=0.0), 20.0, True, [passing], net, cfg)

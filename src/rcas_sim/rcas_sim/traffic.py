@@ -110,6 +110,7 @@ class Motion:
     stand_s: float = 0.0             # after an emergency stop, stands this long
     warned: bool = False             # an inattentive driver, once warned, drives on sight again
     hold_until: float = -math.inf    # the tone sounds: the driver does not pick up speed until then
+    obeys_signals: bool = False      # stopped by a warning: a driver who runs signals obeys them again
     extra: dict = field(default_factory=dict)
 
 
@@ -187,6 +188,7 @@ class Traffic:
             self._foul.append([fouling_m(track_map, p.route, d, mg) for d, mg in self._merges[-1]])
         self._next_merge = [0] * len(self.plans)   # merges before it are cleared and released
         self._claims: dict[Merge, _Claim] = {}
+        self._inside: dict[Merge, list[tuple[int, str]]] = {}   # in each merge's fouling zone: (tram, its leg)
         self._index: dict[str, list[tuple[int, float, int, bool]]] = {}
         self._enter()
         self._reindex()
@@ -273,7 +275,7 @@ class Traffic:
     def _signal(self, i: int) -> float:
         """Path distance of the signal tram i must stop at (inf: none)."""
         p, m = self.plans[i], self.motion[i]
-        if p.runs_signals:
+        if p.runs_signals and not m.obeys_signals:
             return math.inf
         for k in range(self._next_merge[i], len(self._merges[i])):
             d_merge, merge = self._merges[i][k]
@@ -326,9 +328,26 @@ class Traffic:
         target = min(target, self._signal(i) - m.d)
         attentive = not (p.inattentive or self.t < m.distracted_until) or m.warned
         if attentive:
-            gap, _, v_lead = self.ahead(i)
+            gap, j_ahead, v_lead = self.ahead(i)
             if gap - p.driver.standstill_gap_m < target:
                 target, behind_standing = gap - p.driver.standstill_gap_m, v_lead < 0.1
+            # A tram from another approach in a merge's fouling zone ahead (it ran its signal):
+            # seen, it is stopped short of, as a tram ahead is. Unseen, a city sweep's driver
+            # given the merge drove on into one standing there (seed 3, 152 s). Not by the
+            # driver running that merge's signal: he does not look at it.
+            for k in range(self._next_merge[i], len(self._merges[i])):
+                d_merge, merge = self._merges[i][k]
+                to_foul = d_merge - self._foul[i][k] - m.d
+                if d_merge - m.d > LOOK_AHEAD_M or to_foul - p.driver.standstill_gap_m >= target:
+                    break
+                if to_foul <= 0.0 or k == m.skip_merge or (p.runs_signals and not m.obeys_signals):
+                    continue    # in it myself: no stopping short of it; or running its signal
+                mine = p.route.legs[p.route.index(d_merge - 1.0)].track_id
+                for j, leg in self._inside.get(merge, ()):
+                    if j != i and j != j_ahead and leg != mine:
+                        target = to_foul - p.driver.standstill_gap_m
+                        behind_standing = self.motion[j].v < 0.1
+                        break
         return target, behind_standing
 
     def _accel(self, i: int) -> float:
@@ -350,6 +369,10 @@ class Traffic:
             if m.v > 0.0:
                 return -m.warned_decel_mps2     # obeying the warning
             m.brake_until_stop_at = math.inf
+            # Stopped by the warning, a driver who ran his signal waits (past it) until the
+            # merge is given to him. Moving off again, a city sweep's runners crept on into a
+            # tram in the merge (seeds 3, 8, 10) as if they had not been warned.
+            m.skip_merge, m.obeys_signals = -1, True
         target, behind_standing = self._target(i)
         if target <= 0.05:
             return -m.v / DT_S if m.v > 0 else 0.0
@@ -384,7 +407,8 @@ class Traffic:
         self.motion[i].skip_merge = self._next_merge[i]
 
     def warn(self, i: int, reaction_time_s: float, decel_mps2: float = 1.3) -> None:
-        """Tram i's driver heard a WARNING: brakes to a standstill after his reaction time."""
+        """Tram i's driver heard a WARNING: brakes to a standstill after his reaction time;
+        from then on he drives on sight, and once brought to a stand he obeys his signals."""
         m = self.motion[i]
         m.brake_until_stop_at = min(m.brake_until_stop_at, self.t + reaction_time_s)
         m.warned_decel_mps2 = decel_mps2
@@ -449,6 +473,7 @@ class Traffic:
                 if rel < FOUL_M + TRAM_LENGTH_M:
                     k = self.plans[i].route.index(d_merge - 1.0)
                     inside.setdefault(merge, []).append((i, self.plans[i].route.legs[k].track_id))
+        self._inside = inside
         for group in inside.values():
             for x in range(len(group)):
                 for y in range(x + 1, len(group)):

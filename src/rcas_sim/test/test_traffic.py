@@ -144,6 +144,49 @@ def test_a_tram_running_its_signal_meets_the_other_in_the_merge(net):
     assert traffic.collisions[0].speed_mps > 5.0
 
 
+def test_a_runner_stopped_by_a_warning_waits_for_the_merge(net):
+    # Tram 2 runs its signal towards a merge that tram 1 holds. Warned 105 m before the merge
+    # point (55 m before its signal), it stops; it then obeys its signal and waits there
+    # until tram 1 has cleared the merge (before: it moved off again and ran into tram 1).
+    a, b = merge_routes(net)
+    d_a, d_b = merges_on(net, a)[0][0], merges_on(net, b)[0][0]
+    plans = [TramPlan(1, a, d_a - 150.0, driver=DRIVER),
+             TramPlan(2, b, d_b - 120.0, driver=DRIVER, runs_signals=True)]
+    traffic = Traffic(net, plans)
+    warned_at = stood = math.inf
+    a_cleared = b_entered = math.inf
+    while traffic.t < 90.0:
+        traffic.advance()
+        m = traffic.motion[1]
+        if math.isinf(warned_at) and m.d > d_b - 105.0:
+            warned_at = traffic.t
+            traffic.warn(1, 1.0, 1.5)
+        if warned_at < traffic.t and m.v == 0.0:
+            stood = min(stood, traffic.t)
+        if traffic.motion[0].d - TRAM_LENGTH_M > d_a + CLEAR_M:
+            a_cleared = min(a_cleared, traffic.t)
+        if m.d > d_b:
+            b_entered = min(b_entered, traffic.t)
+    assert traffic.collisions == [], traffic.collisions
+    assert warned_at < stood < a_cleared < b_entered < 90.0, (warned_at, stood, a_cleared, b_entered)
+
+
+def test_a_tram_standing_in_the_merge_from_the_other_leg_is_stopped_short_of(net):
+    # Tram 2 stands 10 m before the merge point on its leg, inside the fouling zone (a runner
+    # that stopped there); tram 1, given the merge, stops short of its own fouling point on
+    # sight, as behind a tram ahead (before: it drove on into tram 2).
+    a, b = merge_routes(net)
+    d_a, d_b = merges_on(net, a)[0][0], merges_on(net, b)[0][0]
+    plans = [TramPlan(1, a, d_a - 120.0, driver=DRIVER),
+             TramPlan(2, b, d_b - 10.0, depart_s=1e9, driver=DRIVER)]
+    traffic = Traffic(net, plans)
+    run(traffic, 60.0)
+    assert traffic.collisions == [], traffic.collisions
+    to_foul = d_a - traffic._foul[0][0] - traffic.motion[0].d
+    assert traffic.motion[0].v == 0.0
+    assert DRIVER.standstill_gap_m - 0.1 <= to_foul <= DRIVER.standstill_gap_m + 0.5, to_foul
+
+
 def test_a_tram_entering_waits_until_its_start_is_clear(depot):
     route = straight(depot)
     plans = [TramPlan(1, route, 10.0, depart_s=1e9, driver=DRIVER),
