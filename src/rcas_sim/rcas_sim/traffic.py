@@ -255,10 +255,28 @@ class Traffic:
                     if at <= -TRAM_LENGTH_M:
                         continue
                     rear = at - TRAM_LENGTH_M if direction == leg.direction else at
+                    start = route.starts[k] - m.d
+                    if rear < start and k > 0 and direction == leg.direction \
+                            and self._rear_track(j) != route.legs[k - 1].track_id:
+                        # its front just past a merge, its body on the other approach: it
+                        # reaches back along my path no further than my fouling point (the
+                        # tracks are apart behind it). Taken back along mine, a tram standing
+                        # 3 m short of its fouling point was run into by one whose front had
+                        # reached the merge point (city seed 10, 108.7 s).
+                        foul = next((f for (d_mg, _), f in zip(self._merges[i], self._foul[i], strict=True)
+                                     if abs(d_mg - route.starts[k]) < 1e-6), None)
+                        if foul is not None:
+                            rear = max(rear, start - foul)
                 if rear < LOOK_AHEAD_M and rear < best[0]:
                     best = (rear, j, self.motion[j].v)
             k += 1
         return best
+
+    def _rear_track(self, j: int) -> str:
+        """The track tram j's rear is on."""
+        p = self.plans[j]
+        d = min(self.motion[j].d, p.route.length_m)
+        return p.route.place(max(d - TRAM_LENGTH_M, 0.0))[0]
 
     # -- merges -------------------------------------------------------------------------------
 

@@ -4,6 +4,7 @@ skipped where it is absent), and the speed limits of a curve."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from rcas_common.paths import ostrava_map_path
 from rcas_common.track_map import Leg, TrackMap
 from rcas_sim.city import Timetable, city_plans
 from rcas_sim.lines import LATERAL_MPS2, LINE_SPEED_MPS, Route, curvature_limits
-from rcas_sim.traffic import Traffic
+from rcas_sim.traffic import Merge, Traffic, fouling_m, merges_on
 
 OSTRAVA = ostrava_map_path()
 needs_ostrava = pytest.mark.skipif(not OSTRAVA.exists(), reason=f'the Ostrava OSM map is not at {OSTRAVA}')
@@ -87,3 +88,27 @@ def test_no_two_trams_start_overlapped_where_a_track_ends(ostrava):
         traffic = Traffic(track_map, city_plans(track_map, lines, Timetable(480.0, 300.0), seed=seed))
         traffic.advance()
         assert traffic.collisions == [], seed
+
+
+@needs_ostrava
+def test_a_tram_just_past_a_merge_reaches_back_to_the_other_approachs_fouling_point(ostrava):
+    # Seed 10's merge (way/322295211 and way/322295218 into way/322295206, fouling 10 m, less
+    # than a tram's length): tram 10707's front 0.5 m past the merge point, its body on its own
+    # approach; tram 11410 stands on the other one 3 m short of its fouling point. It is 3 m
+    # behind tram 10707 (its body reaches my fouling point), not 15.1 m of body taken back
+    # along my own approach (-1.6 m: a collision of trams that never touched).
+    track_map, lines = ostrava
+    plans = city_plans(track_map, lines, Timetable(480.0, 300.0), 10)
+    by_id = {p.station_id: p for p in plans}
+    runner, waiting = by_id[10707], by_id[11410]
+    d_r = next(d for d, mg in merges_on(track_map, runner.route) if mg.track_id == 'way/322295206')
+    d_w = next(d for d, mg in merges_on(track_map, waiting.route) if mg.track_id == 'way/322295206')
+    foul = fouling_m(track_map, waiting.route, d_w, Merge('way/322295206', 1))
+    assert foul == pytest.approx(10.0, abs=0.5)
+    traffic = Traffic(track_map, [replace(runner, start_d=d_r + 0.5, depart_s=1e9),
+                                  replace(waiting, start_d=d_w - foul - 3.0, depart_s=1e9)])
+    gap, j, _ = traffic.ahead(1)
+    assert j == 0 and gap == pytest.approx(3.0, abs=0.05)
+    for _ in range(50):
+        traffic.advance()
+    assert traffic.collisions == []
