@@ -132,12 +132,18 @@ def test_a_merge_is_given_to_one_tram_at_a_time(net):
     assert d_b - traffic.signal_at(1, 0) >= SIGNAL_M
 
 
-def test_a_tram_running_its_signal_meets_the_other_in_the_merge(net):
+def signal_run(net: TrackMap, a_back_m: float, b_back_m: float) -> tuple[Traffic, float, float]:
+    """Tram 1 on the straight leg, tram 2 on the diverging one running its signal, so far
+    back from the merge point; the traffic and both trams' path distances of the merge."""
     a, b = merge_routes(net)
     d_a, d_b = merges_on(net, a)[0][0], merges_on(net, b)[0][0]
-    plans = [TramPlan(1, a, d_a - 120.0, driver=DRIVER),
-             TramPlan(2, b, d_b - 120.0, driver=DRIVER, runs_signals=True)]
-    traffic = Traffic(net, plans)
+    plans = [TramPlan(1, a, d_a - a_back_m, driver=DRIVER),
+             TramPlan(2, b, d_b - b_back_m, driver=DRIVER, runs_signals=True)]
+    return Traffic(net, plans), d_a, d_b
+
+
+def test_a_tram_running_its_signal_meets_the_other_in_the_merge(net):
+    traffic, _, _ = signal_run(net, 120.0, 120.0)
     run(traffic, 60.0)
     kinds = [c.kind for c in traffic.collisions]
     assert kinds and kinds[0] == 'flank', kinds
@@ -148,11 +154,7 @@ def test_a_runner_stopped_by_a_warning_waits_for_the_merge(net):
     # Tram 2 runs its signal towards a merge that tram 1 holds. Warned 105 m before the merge
     # point (55 m before its signal), it stops; it then obeys its signal and waits there
     # until tram 1 has cleared the merge (before: it moved off again and ran into tram 1).
-    a, b = merge_routes(net)
-    d_a, d_b = merges_on(net, a)[0][0], merges_on(net, b)[0][0]
-    plans = [TramPlan(1, a, d_a - 150.0, driver=DRIVER),
-             TramPlan(2, b, d_b - 120.0, driver=DRIVER, runs_signals=True)]
-    traffic = Traffic(net, plans)
+    traffic, d_a, d_b = signal_run(net, 150.0, 120.0)
     warned_at = stood = math.inf
     a_cleared = b_entered = math.inf
     while traffic.t < 90.0:
