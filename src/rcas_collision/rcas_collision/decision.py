@@ -722,6 +722,11 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     held_best = constant_braking(v, -own.accel_mps2) if a_now < 0.0 else None
     normal_rate = max(config.normal_braking_mps2, -a_now)    # a planned stop: at least as firm as now
     normal = constant_braking(v, normal_rate) if config.normal_braking_mps2 > 0.0 else None
+    if normal is not None and a_held > 0.0:
+        # picking up speed, the driver has not begun a planned stop: it begins after t_r, at
+        # the speed gained (begun now, a CAUTION went to an inattentive driver accelerating
+        # at 1 m/s2 towards a braking tram 0.2 s past his last moment: city seed 5, 260.9 s)
+        normal = my_trajectory(v, config.reaction_time_s, *normal, a_held)
     reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
     terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_held != 0.0 else braking_distance_m,
                  reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,

@@ -671,6 +671,12 @@ def test_no_tone_while_a_normal_stop_still_stops_short(depot):
         assert d.level == deployed, rear
         if deployed == LEVEL_CAUTION:
             assert 'a normal stop (1.3 m/s2) still stops short' in d.status
+    # picking up speed at 1 m/s2, he has not begun a planned stop: it begins after t_r, from
+    # 9 m/s 8.5 m on (39.7 m in all). 36 m ahead eq. 3 holds on the best estimate and fails
+    # widened; a normal stop begun now (25.6 m) would stop short, so this was a CAUTION
+    speeding = replace(me, accel_mps2=1.0, accel_std_mps2=0.05)
+    d = decide(speeding, d_br, True, [other_at(depot, 500.0 + 36.0 + 15.1)], depot, cfg)
+    assert d.level == LEVEL_WARNING and -1.0 < d.margin_m < 0.0 and 'a normal stop' not in d.status, d.status
     # head-on: eq. 3 as ever (the other's driver needs my DENM)
     towards = other_at(depot, 540.0, heading_offset=180.0, speed=5.0)
     assert decide(me, d_br, True, [towards], depot, cfg).level == LEVEL_WARNING
