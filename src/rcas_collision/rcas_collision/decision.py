@@ -840,13 +840,13 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # I stand or close up on sight, and it does not come towards me: a queue at a stop
             level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "on sight"} behind tram {p.station_id}')
-        denm = level == LEVEL_WARNING
+        shown_towards = False    # a head-on CAUTION whose DENM still goes out
         if v <= CREEP_MPS and level == LEVEL_WARNING and p.collision_type == TYPE_HEAD_ON:
             # I stand or creep: no braking of mine changes it, so the tone would tell my driver
             # nothing to do (333 of a city sweep's 3440 WARNINGs went to trams standing
             # still). The one coming towards me has me on its path as a standing tram, and
             # my DENM still goes out to it; I am shown it.
-            level = LEVEL_CAUTION     # denm stays
+            level, shown_towards = LEVEL_CAUTION, True
             notes.append(f'{"standing" if v == 0.0 else "creeping"}: tram {p.station_id} comes towards me '
                          f'(my DENM warns it)')
         creeps_short = v <= CREEP_MPS and p.gap_m - float(my_s[-1]) > 0.0
@@ -857,9 +857,9 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # Creeping up to the signal, stopping short on the best estimate, is judged the
             # same: the widening (3.5-4 m in a city task) is the GNSS's, not the driver's,
             # who stops at the signal he sees within the half metre he needs.
-            # Nor does my DENM go out: held by it, a city sweep's drivers moving off at a
-            # merge crept on into it at that speed (seeds 3, 8, 10: 0.4-0.7 m/s for 5-10 s).
-            level, denm = LEVEL_NONE, False
+            # (Nor does my DENM go out, as with every level lowered here: held by it, a city
+            # sweep's drivers moving off at a merge crept on into it, seeds 3, 8, 10.)
+            level = LEVEL_NONE
             notes.append(f'{"standing" if v == 0.0 else "creeping"} short of the merge with tram {p.station_id}')
         if a_now < 0.0:
             notes.append(f'braking under way ({a_now:.1f} m/s2)')
@@ -878,7 +878,8 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         status = '; '.join(notes)
         return Decision(level, p.collision_type, True, status, p.station_id, p.gap_m,
                         lookahead_distance_m=lookahead, margin_m=margin, time_to_collision_s=max(ttc, 0.0),
-                        driver_braking=a_now < 0.0, denm=denm and o.verified, **dict(terms, safety_margin_m=config.safety_margin_m + applied))
+                        driver_braking=a_now < 0.0,
+                        denm=(level == LEVEL_WARNING or shown_towards) and o.verified, **dict(terms, safety_margin_m=config.safety_margin_m + applied))
 
     # the highest level decides (an unverified tram's capped one may not hide a real conflict),
     # then the smallest margin; a tram on two candidate paths counts once, at its worst
