@@ -183,13 +183,17 @@ class Traffic:
         # each tram's merges: (path distance of the merge point, merge)
         self._merges: list[list[tuple[float, Merge]]] = []
         self._foul: list[list[float]] = []   # per merge passage: the fouling distance before it
+        self._approach: list[list[str]] = []
         for p in self.plans:
             self._merges.append(merges_on(track_map, p.route) if merges else [])
             self._foul.append([fouling_m(track_map, p.route, d, mg) for d, mg in self._merges[-1]])
+            # per merge passage: the track it comes from (the leg before the merge point)
+            self._approach.append([p.route.legs[p.route.index(d - 1.0)].track_id for d, _ in self._merges[-1]])
         self._next_merge = [0] * len(self.plans)   # merges before it are cleared and released
         self._claims: dict[Merge, _Claim] = {}
         self._inside: dict[Merge, list[tuple[int, str]]] = {}   # in each merge's fouling zone: (tram, its leg)
         self._index: dict[str, list[tuple[int, float, int, bool]]] = {}
+        self._rear_track: list[str] = [''] * len(self.plans)   # the track each tram's rear is on (as indexed)
         self._enter()
         self._reindex()
 
@@ -224,10 +228,12 @@ class Traffic:
                 p, d = self.plans[j], min(self.motion[j].d, self.plans[j].route.length_m)
                 tid, s, direction = p.route.place(d)
                 index.setdefault(tid, []).append((j, s, direction, False))
+                self._rear_track[j] = tid
                 d_rear = d - TRAM_LENGTH_M
                 if d_rear >= 0.0 and p.route.index(d_rear) != p.route.index(d):
                     tid_r, s_r, dir_r = p.route.place(d_rear)
                     index.setdefault(tid_r, []).append((j, s_r, dir_r, True))
+                    self._rear_track[j] = tid_r
         self._index = index
 
     def ahead(self, i: int) -> tuple[float, int, float]:
@@ -257,7 +263,7 @@ class Traffic:
                     rear = at - TRAM_LENGTH_M if direction == leg.direction else at
                     start = route.starts[k] - m.d
                     if rear < start and k > 0 and direction == leg.direction \
-                            and self._rear_track(j) != route.legs[k - 1].track_id:
+                            and self._rear_track[j] != route.legs[k - 1].track_id:
                         # its front just past a merge, its body on the other approach: it
                         # reaches back along my path no further than my fouling point (the
                         # tracks are apart behind it). Taken back along mine, a tram standing
@@ -272,12 +278,6 @@ class Traffic:
             k += 1
         return best
 
-    def _rear_track(self, j: int) -> str:
-        """The track tram j's rear is on."""
-        p = self.plans[j]
-        d = min(self.motion[j].d, p.route.length_m)
-        return p.route.place(max(d - TRAM_LENGTH_M, 0.0))[0]
-
     # -- merges -------------------------------------------------------------------------------
 
     def signal_at(self, i: int, k: int) -> float:
@@ -290,17 +290,20 @@ class Traffic:
         at = self._signal(i)
         return at if math.isfinite(at) else None
 
+    def _runs_signal(self, i: int, k: int) -> bool:
+        """Whether tram i's driver runs the signal of his k-th merge (until a warning stops him)."""
+        m = self.motion[i]
+        return k == m.skip_merge or (self.plans[i].runs_signals and not m.obeys_signals)
+
     def _signal(self, i: int) -> float:
         """Path distance of the signal tram i must stop at (inf: none)."""
-        p, m = self.plans[i], self.motion[i]
-        if p.runs_signals and not m.obeys_signals:
-            return math.inf
+        m = self.motion[i]
         for k in range(self._next_merge[i], len(self._merges[i])):
             d_merge, merge = self._merges[i][k]
             if d_merge - m.d > REQUEST_M:
                 break
             claim = self._claims.get(merge)
-            if k != m.skip_merge and (claim is None or claim.holder != i):
+            if not self._runs_signal(i, k) and (claim is None or claim.holder != i):
                 return self.signal_at(i, k)
         return math.inf
 
@@ -358,11 +361,10 @@ class Traffic:
                 to_foul = d_merge - self._foul[i][k] - m.d
                 if d_merge - m.d > LOOK_AHEAD_M or to_foul - p.driver.standstill_gap_m >= target:
                     break
-                if to_foul <= 0.0 or k == m.skip_merge or (p.runs_signals and not m.obeys_signals):
+                if to_foul <= 0.0 or self._runs_signal(i, k):
                     continue    # in it myself: no stopping short of it; or running its signal
-                mine = p.route.legs[p.route.index(d_merge - 1.0)].track_id
                 for j, leg in self._inside.get(merge, ()):
-                    if j != i and j != j_ahead and leg != mine:
+                    if j != i and j != j_ahead and leg != self._approach[i][k]:
                         target = to_foul - p.driver.standstill_gap_m
                         behind_standing = self.motion[j].v < 0.1
                         break
@@ -489,8 +491,7 @@ class Traffic:
                 if rel <= -self._foul[i][k]:
                     break
                 if rel < FOUL_M + TRAM_LENGTH_M:
-                    k = self.plans[i].route.index(d_merge - 1.0)
-                    inside.setdefault(merge, []).append((i, self.plans[i].route.legs[k].track_id))
+                    inside.setdefault(merge, []).append((i, self._approach[i][k]))
         self._inside = inside
         for group in inside.values():
             for x in range(len(group)):
