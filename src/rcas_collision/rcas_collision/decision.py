@@ -529,23 +529,30 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
     stop_s = float(my_s[-1])
     if placed.collision_type == TYPE_FLANK:
         short = placed.gap_m - stop_s
-        if short > 0.0:
-            return short
-        # I reach the conflict point: is the other there while I pass it?
         v_o = abs(placed.other_speed_mps)
-        t_in = float(np.interp(placed.gap_m, my_s, my_t))
-        clear = placed.gap_m + placed.zone_m + my_length_m   # my rear past the merge
-        if stop_s > clear:
-            t_out = float(np.interp(clear, my_s, my_t))
-        else:
-            # I stop fouling the merge: a tram arriving later than it needs to see me and
-            # stop (t_r, then its braking) can stop itself.
-            t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
         # It comes on at its speed, or braking as its CAM says (towards its signal, as a tram
         # ahead brakes to a stop): one that stops, or stands, in the conflict zone stays
         # there, an obstacle; one that stops short of it never arrives.
         a_o = placed.other_accel_mps2
         o_in = arrival_s(placed.other_to_conflict_m, v_o, a_o)
+        clear = placed.gap_m + placed.zone_m + my_length_m   # my rear past the merge
+        if stop_s > clear:
+            t_out = float(np.interp(clear, my_s, my_t))
+        else:
+            # I stop short of the merge or fouling it: a tram arriving later than it needs
+            # to see me and stop (t_r, then its braking) can stop itself.
+            t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
+        if short > 0.0:
+            # Short by less than d_s only matters while it comes on: standing there, I am
+            # seen as standing fouling it would be. Judged by the stop alone, a tram moving
+            # off towards its signal 300 m (22 s) before the other reached the merge was
+            # warned at each of five starts (city seed 1, 155-168 s), as stopping in the
+            # zone itself was not.
+            if o_in > t_out:
+                return max(short, placed.other_to_conflict_m - travelled_m(t_out, v_o, a_o))
+            return short
+        # I reach the conflict point: is the other there while I pass it?
+        t_in = float(np.interp(placed.gap_m, my_s, my_t))
         o_out = arrival_s(placed.other_to_conflict_m + placed.other_zone_m + placed.other_length_m, v_o, a_o)
         if o_in <= t_out and o_out >= t_in:
             return short

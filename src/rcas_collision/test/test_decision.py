@@ -549,6 +549,26 @@ def test_standing_short_of_a_merge_i_am_not_warned_of_a_tram_passing_it(net):
     assert decide(replace(waiting, speed_mps=6.0), 20.0, True, [passing], net, cfg).level == LEVEL_WARNING
 
 
+def test_moving_off_short_of_a_merge_i_am_not_warned_of_a_tram_far_from_it(net):
+    # I move off at 1.5 m/s (+0.9 m/s2) 6 m short of my fouling point, towards my signal,
+    # judged with d_s = 1 m widened by 2 sigma (1 m each: 2.8 m). A tram coming at 13.9 m/s
+    # 245 m short of its own fouling point (17.6 s) has time to see me stand and stop (my
+    # stop, t_r, 13.9 s at 1 m/s2): I am not warned, as I am not when I would stop inside
+    # the zone. Before, stopping short by less than the 2.8 m was a WARNING, five times as
+    # a city driver moved off towards his signal.
+    cfg = DecisionConfig(lookahead_s=0.0, safety_margin_m=1.0, uncertainty_sigmas=2.0)
+    foul = net.fouling_distance_m((Leg('straight', -1, 100.0, 0.0),), 100.0, 'diverging')
+    me = Own(100.0, 'straight', foul + 6.0, 1.5, -1, True, position_std_m=1.0, accel_mps2=0.9)
+    far = replace(cam_on(net, 'diverging', foul + 245.0, -1, 13.9), position_std_m=1.0)
+    d = decide(me, 0.0, True, [far], net, cfg)
+    assert d.judged and d.collision_type == TYPE_FLANK and d.level == LEVEL_NONE
+    assert d.margin_m > 5.0     # how far short of its fouling point it is when it could stop for me
+    # the same tram 40 m short of its fouling point (2.9 s) is there while I stand: warned
+    near = replace(far, latitude_deg=net.point_at('diverging', foul + 40.0).latitude_deg,
+                   longitude_deg=net.point_at('diverging', foul + 40.0).longitude_deg)
+    assert decide(me, 0.0, True, [near], net, cfg).level == LEVEL_WARNING
+
+
 def test_a_tram_following_me_is_no_flank_at_the_switch_ahead(net):
     # It drives behind me on my own track and through the same trailing switch: it follows
     # me (its own decision has me ahead of it), it does not merge into my path
