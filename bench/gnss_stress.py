@@ -14,7 +14,10 @@ IMUs do. Each condition drives --runs random stretches of DPO route 11 (seeded):
   (Gauss-Markov, 0.5 m white on top, covariance given), also with the
   cross-track evidence weighed as if independent (learn_correlation off);
 * grades of +-2/4/6 % imposed on the route (OSM has no heights) with an
-  accelerometer that senses gravity.
+  accelerometer that senses gravity;
+* the correlated fixes again with the IMU's yaw rate (a gyro of 0.1 deg/s noise and
+  a bias of 0.3 deg/s, on a true track 0.5 m off the map's polyline: see
+  NetworkRunSpec.gyro).
 
 Printed per condition: wrong-branch rate (still on a wrong leg 30 m past the
 clearance point), believed-wrong rate (a wrong leg held with p >= 0.9 there),
@@ -42,7 +45,8 @@ CLEAN = dict(multipath_m=(), slip_mps=0.0)
 
 
 def conditions(quick: bool) -> list[tuple[str, dict, NetworkConfig | None]]:
-    out: list[tuple[str, dict, NetworkConfig | None]] = [('white 5 m (as bench/network_estimator.py)', {}, None)]
+    out: list[tuple[str, dict, NetworkConfig | None]] = [('white 5 m (as bench/network_estimator.py)', {}, None),
+                                                         ('white 5 m, with the IMU yaw rate', dict(gyro=True), None)]
     for s in ((60.0, 420.0) if quick else (60.0, 120.0, 240.0, 420.0)):
         out.append((f'outage {s:.0f} s, no fix', dict(CLEAN, outage_s=s, length_m=(2.0 * s + 300.0) * 11.0), None))
         out.append((f'outage {s:.0f} s, drifting fix as FIX', dict(CLEAN, outage_s=s, outage_drift_mps2=0.01,
@@ -57,6 +61,7 @@ def conditions(quick: bool) -> list[tuple[str, dict, NetworkConfig | None]]:
                                                    (5.0, 10.0), (5.0, 60.0))):
         spec = dict(CLEAN, gnss_model='correlated', gnss_std_m=std, gnss_tau_s=tau, report_covariance=True)
         out.append((f'sigma {std} m correlated over {tau:.0f} s', spec, None))
+        out.append((f'sigma {std} m correlated over {tau:.0f} s, with the IMU yaw rate', dict(spec, gyro=True), None))
         out.append((f'sigma {std} m correlated over {tau:.0f} s, weighed as independent', spec,
                     NetworkConfig(learn_correlation=False)))
     for g in ((0.04,) if quick else (0.02, 0.04, 0.06)):

@@ -40,12 +40,16 @@ class Score:
     sure_off_path: int = 0             # ... and of them, those off the true path (the calibration)
 
 
+NEXT_TOE_MARGIN_M = 10.0
+
+
 def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: float = 30.0,
               network: NetworkConfig | None = None, running_side: str = '') -> Score:
     est = make_estimator(track_map, EstimatorConfig(antenna_offset_m=run.spec.antenna_offset_m,
                                                     running_side=running_side), rule, network)
     events = sorted([(t, 0, (lat, lon)) for t, lat, lon in run.gnss]
-                    + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu],
+                    + [(t, 1, v) for t, v in run.tacho] + [(t, 2, a) for t, a in run.imu]
+                    + [(t, 3, r) for t, r in run.yaw],
                     key=lambda e: (e[0], e[1]))
     i = 0
     errs, on_true, speed_err, prob, valid_ = [], [], [], [], []
@@ -58,8 +62,10 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
                 est.add_gnss(et, *val, covariance=run.gnss_cov)
             elif kind == 1:
                 est.add_speed(et, val)
-            else:
+            elif kind == 2:
                 est.add_accel(et, val)
+            else:
+                est.add_yaw_rate(et, val, math.radians(run.spec.gyro_std_dps) ** 2)
             i += 1
         est.process(float(t))
         e = est.estimate(float(t))
@@ -100,8 +106,10 @@ def score_run(track_map: TrackMap, run: NetworkRun, rule: str, allowance_m: floa
         if d_outage[0] - 30.0 <= observable_from <= d_outage[1]:
             observable_from = float(d_outage[1])
             in_outage += 1
-        # samples from the toe for 150 m past that point, or up to the next toe
-        end = min(observable_from + 150.0, toes[n + 1])
+        # samples from the toe for 150 m past that point, or up to 10 m short of the next
+        # toe: an estimate a few metres ahead of the truth is already choosing there, and
+        # that choice is the next passage's (it cost a passage of a sigma 1.5 m run)
+        end = min(observable_from + 150.0, toes[n + 1] - NEXT_TOE_MARGIN_M)
         if end < observable_from + allowance_m:
             unscorable += 1   # the next switch comes before this one can be judged (a long outage)
             continue

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +92,11 @@ class NetworkRunSpec:
         start_speed_mps: Speed at the start (0: from standstill).
         grade: Heights imposed on the route (OSM has none): the route climbs and falls at
             +-grade in alternating 400 m pieces; the accelerometer senses gravity.
+        gyro: The IMU gives its yaw rate too: the rate of the body's heading, the chord
+            between its bogies (+-gyro_chord_m) on the true track, plus a bias of
+            gyro_bias_dps (1 sigma, drawn per run) and white noise of gyro_std_dps per
+            reading. The true track is not the map's polyline: it lies off it by a
+            smooth error of map_error_m (1 sigma, correlated over map_error_corr_m).
     """
 
     seed: int
@@ -117,6 +122,12 @@ class NetworkRunSpec:
     imu: bool = True
     start_speed_mps: float = 0.0
     grade: float = 0.0
+    gyro: bool = False
+    gyro_std_dps: float = 0.1
+    gyro_bias_dps: float = 0.3
+    gyro_chord_m: float = 5.0
+    map_error_m: float = 0.5
+    map_error_corr_m: float = 20.0
 
 
 @dataclass
@@ -139,6 +150,7 @@ class NetworkRun:
     merges: int
     gnss_cov: tuple[float, float, float] | None = None   # what every fix reports, if anything
     grade: np.ndarray | None = None                       # true grade under the tram at 10 Hz
+    yaw: list[tuple[float, float]] = field(default_factory=list)   # (t, yaw rate rad/s) with spec.gyro
 
 
 def route_heights(track_map: TrackMap, route: Route, grade: float, piece_m: float = 400.0) -> TrackMap:
@@ -252,7 +264,38 @@ def simulate_network_run(track_map: TrackMap, full_route: Route, spec: NetworkRu
             tacho.append((float(tk), float(reading)))
     return NetworkRun(spec, route, t_arr, d_arr, v_arr, a_arr, gnss, tacho, imu, outage, multipath,
                       (slip_t, slip_t + spec.slip_s), switch_passages(track_map, route), merges(track_map, route),
-                      gnss_cov, grades)
+                      gnss_cov, grades, _yaw_rates(track_map, route, t_arr, d_arr, spec) if spec.gyro and spec.imu else [])
+
+
+def _yaw_rates(track_map: TrackMap, route: Route, t: np.ndarray, d: np.ndarray,
+               spec: NetworkRunSpec) -> list[tuple[float, float]]:
+    """The gyro's readings (t, rad/s): the rate of the true heading, bias and noise (their own
+    generator: the other streams stay as they were)."""
+    rng = np.random.default_rng(spec.seed + 104729)
+    # the map's error across the track, every metre of the route (Gauss-Markov along it)
+    n = int(route.length_m) + 2
+    phi = math.exp(-1.0 / spec.map_error_corr_m)
+    err = np.empty(n)
+    err[0] = rng.normal(0.0, spec.map_error_m)
+    for k in range(1, n):
+        err[k] = phi * err[k - 1] + rng.normal(0.0, spec.map_error_m * math.sqrt(1.0 - phi * phi))
+
+    def xy(x: float) -> tuple[float, float]:
+        x = min(max(x, 0.0), route.length_m)
+        tid, s, direction = route.place(x)
+        px, py, _ = track_map.xy_at(tid, s)
+        ux, uy = track_map.tangent_at(tid, s)
+        off = float(np.interp(x, np.arange(n), err))
+        return px - uy * off * direction, py + ux * off * direction
+
+    heading = np.empty(len(d))
+    for k, x in enumerate(d):
+        (x0, y0), (x1, y1) = xy(x - spec.gyro_chord_m), xy(x + spec.gyro_chord_m)
+        heading[k] = math.atan2(y1 - y0, x1 - x0)
+    rate = np.gradient(np.unwrap(heading), t)
+    bias = math.radians(rng.normal(0.0, spec.gyro_bias_dps))
+    noise = rng.normal(0.0, math.radians(spec.gyro_std_dps), len(t))
+    return [(float(tk), float(r + bias + n)) for tk, r, n in zip(t, rate, noise, strict=True)]
 
 
 def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_unix_s: float = 1_591_000_000.0,
@@ -268,9 +311,11 @@ def write_network_bag(track_map: TrackMap, run: NetworkRun, path: Path, start_un
     for t, lat, lon in run.gnss:
         msgs.append((f'{namespace}/gnss/fix', ns_of(t),
                      sensors.gnss_fix(start_unix_s + t, lat, lon, run.spec.gnss_std_m)))
+    yaw = dict(run.yaw)
     for t, accel in run.imu:
         msgs.append((f'{namespace}/imu/data', ns_of(t),
-                     sensors.imu_accel(start_unix_s + t, accel, run.spec.imu_std_mps2)))
+                     sensors.imu_accel(start_unix_s + t, accel, run.spec.imu_std_mps2, yaw.get(t),
+                                       math.radians(run.spec.gyro_std_dps))))
     for t, speed in run.tacho:
         msgs.append((f'{namespace}/tacho/twist', ns_of(t), sensors.tacho_speed(start_unix_s + t, speed)))
     for i, t in enumerate(run.t):

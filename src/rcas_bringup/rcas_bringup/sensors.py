@@ -31,12 +31,19 @@ def gnss_fix(t_unix: float, lat: float, lon: float, std_m: float, altitude_m: fl
     return fix
 
 
-def imu_accel(t_unix: float, accel_mps2: float, std_mps2: float) -> Imu:
-    """An IMU sample carrying only the longitudinal acceleration (no orientation, no rates)."""
+def imu_accel(t_unix: float, accel_mps2: float, std_mps2: float,
+              yaw_rate_rps: float | None = None, yaw_std_rps: float = 0.0) -> Imu:
+    """An IMU sample carrying the longitudinal acceleration and, where given, the yaw rate
+    (no orientation; no rates at all without ``yaw_rate_rps``)."""
     imu = Imu()
     imu.header.stamp, imu.header.frame_id = ros.to_stamp(t_unix), 'imu'
     imu.orientation_covariance[0] = -1.0
-    imu.angular_velocity_covariance[0] = -1.0
+    if yaw_rate_rps is None:
+        imu.angular_velocity_covariance[0] = -1.0
+    else:
+        imu.angular_velocity.z = float(yaw_rate_rps)
+        w = yaw_std_rps ** 2
+        imu.angular_velocity_covariance = [w, 0.0, 0.0, 0.0, w, 0.0, 0.0, 0.0, w]
     imu.linear_acceleration.x = float(accel_mps2)
     var = std_mps2 ** 2
     imu.linear_acceleration_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]

@@ -22,8 +22,10 @@ from rcas_common.track_map import RUNNING_SIDES, TrackMap
 from rcas_estimator import kalman
 from rcas_estimator.kalman import FilterConfig, FilterState, Measurement
 
-GNSS, SPEED, ACCEL = 'gnss', 'speed', 'accel'
+GNSS, SPEED, ACCEL, YAW = 'gnss', 'speed', 'accel', 'yaw_rate'
 GRAVITY_MPS2 = 9.80665
+# a tram in a 20 m curve at 8 m/s turns at 0.4 rad/s; beyond 2 a reading is not of the tram
+MAX_YAW_RATE_RPS = 2.0
 
 
 class Fix(NamedTuple):
@@ -311,6 +313,22 @@ class TrackEstimator:
         if reason:
             return reason
         return self._accept(ACCEL, t, (accel_mps2, pitch_sin))
+
+    def add_yaw_rate(self, t: float, rate_rps: float, variance: float | None = None) -> str | None:
+        """Offer the IMU's yaw rate (angular_velocity.z, rad/s, counter-clockwise seen from
+        above: REP 103), with its variance where the driver gives one.
+
+        On one track it says nothing; on a network the heading it integrates tells the
+        legs of a switch apart where GNSS cannot (:class:`NetworkEstimator`).
+        """
+        if not math.isfinite(rate_rps) or (variance is not None and not math.isfinite(variance)):
+            return self._reject(YAW, 'NaN yaw rate')
+        if abs(rate_rps) > MAX_YAW_RATE_RPS:
+            return self._reject(YAW, 'yaw rate out of range')
+        reason = self._check_stamp(YAW, t)
+        if reason:
+            return reason
+        return self._accept(YAW, t, (rate_rps, variance if variance is not None and variance > 0.0 else None))
 
     def _own_accel(self, value: tuple[float, float | None], track_id: str, s_m: float, direction: int) -> float:
         """The tram's own acceleration from an IMU reading: gravity removed by the IMU's

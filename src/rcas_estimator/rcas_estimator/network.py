@@ -30,6 +30,14 @@ nothing about which leg is right; an offset that changes as the legs diverge
 does. A fix reports its own covariance (RTK: centimetres), so good fixes
 decide a branch within metres and poor ones do not decide it at all.
 
+Where the IMU gives its yaw rate (``angular_velocity.z``), the heading it integrates
+is weighed against each hypothesis' path every ``yaw_window_m`` of track: the legs
+of a facing switch turn apart at once, while the fixes can tell them apart only when
+they lie metres apart. The map's heading error (``map_heading_std_deg``, a polyline
+for a curved track), the gyro's bias (learned per hypothesis) and the place along a
+curve (as uncertain as s) make the variance; a gyro that fits no path is not
+believed for a minute.
+
 Where the network's running side is known (``running_side``: trams keep right, say),
 each track of a double-track street is driven one way. Two such tracks lie 3.5-4 m
 apart, and a receiver whose error leans one way for a minute fits the other as well as
@@ -54,7 +62,7 @@ import numpy as np
 
 from rcas_common.track_map import Projection, TrackMap
 from rcas_estimator import kalman
-from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, Estimate, EstimatorConfig, EstimatorError, Fix, Place,
+from rcas_estimator.estimator import (ACCEL, GNSS, SPEED, YAW, Estimate, EstimatorConfig, EstimatorError, Fix, Place,
                                       TrackEstimator, log_normal_cdf, unknown_track_message, widened)
 from rcas_estimator.kalman import FilterConfig, FilterState
 from rcas_estimator.receiver import ReceiverModel
@@ -98,6 +106,11 @@ class Hypothesis:
     bias_t: float = -math.inf
     bias_model_var: float = -1.0  # the along-track bias' stationary variance it was last predicted with (< 0: none)
     gate_runs: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # sensor: (t, z) rejected in a row
+    # the gyro's heading less its path's: [offset, bias (rad/s)], covariance (cc, cb, bb), and when
+    # last judged (nan: not started, a new-born or after a gap in the readings)
+    yaw_x: tuple[float, float] = (0.0, 0.0)
+    yaw_P: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_t: float = math.nan
 
     def leg_at(self, d: float) -> PathLeg:
         for leg in reversed(self.legs):
@@ -140,6 +153,14 @@ class NetworkConfig:
     # 10 times less likely per 30 m than one on the parallel track driving it the right way.
     wrong_way_log_odds_per_m: float = math.log(10.0) / 30.0
     wrong_way_birth_log_odds: float = math.log(100.0)   # ... and one born so starts 100 times less likely
+    # The IMU's yaw rate, where its driver gives it: the heading it integrates over each
+    # window of track driven against each hypothesis' path (the map's heading change there).
+    yaw_window_m: float = 10.0          # a heading point judged every this much track driven
+    map_heading_std_deg: float = 3.0    # the map's heading at a point (a polyline for a smooth track)
+    heading_chord_m: float = 5.0        # half the distance between the bogie pivots: the body's heading is that chord's
+    gyro_std_dps: float = 0.1           # a reading's noise where the driver gives no covariance
+    gyro_bias_std_dps: float = 0.5      # an uncalibrated gyro's bias at the start (learned as it drives)
+    yaw_max_log_odds: float = 8.0       # at most this much weight lost per point (a bad map vertex)
 
     def __post_init__(self) -> None:
         if self.branch_rule not in BRANCH_RULES:
@@ -149,6 +170,14 @@ class NetworkConfig:
 
 
 BIRTH_VAR_S_M2 = 1.0   # where two tracks' places along them may differ (their geometry)
+YAW_GAP_S = 0.5        # yaw-rate readings further apart are not integrated across
+GYRO_BIAS_WALK_RPS = math.radians(0.01)   # how fast a gyro's bias wanders, per sqrt(s)
+YAW_MISFITS = 5        # heading points in a row beyond 3 sigma of every path: the gyro is not believed ...
+YAW_DISTRUST_S = 60.0  # ... for this long
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class NetworkEstimator(TrackEstimator):
@@ -219,6 +248,8 @@ class NetworkEstimator(TrackEstimator):
                                 SPEED, CHI2_1DOF_SPEED)
         if ACCEL in values:
             self._scalar_update(t, kalman.A, values[ACCEL], cfg.var_a, ACCEL, CHI2_1DOF)
+        if YAW in values:
+            self._yaw_update(t, values[YAW])
         if GNSS in values:
             self._gnss_update(t, values[GNSS])
         if not self.hyps:
@@ -506,6 +537,105 @@ class NetworkEstimator(TrackEstimator):
             self._unfitting(t, fix)
         if top_rejected:
             self.rejected['gnss: innovation beyond the chi-square gate'] += 1
+
+    # -- the gyro's heading --------------------------------------------------------
+
+    _yaw_t: float = math.nan       # the last yaw-rate reading's time ...
+    _yaw_rate: float = 0.0         # ... and value
+    _psi: float = 0.0              # heading integrated from the readings, rad (0: where they began)
+    _psi_var: float = 0.0          # ... its variance from the readings' noise since the last point
+    _yaw_s: float = math.nan       # the best hypothesis' s at the last point judged
+    _yaw_misfits = 0               # points in a row that fit no hypothesis' path (beyond 3 sigma)
+    _yaw_distrust_until = -math.inf
+
+    def _yaw_update(self, t: float, value: tuple[float, float | None]) -> None:
+        """Integrate the yaw rate; every ``yaw_window_m`` of track driven, weigh each
+        hypothesis by how well its path's heading there fits the gyro's.
+
+        The gyro's heading differs from a path's by an offset (where the integration
+        began) that drifts with the gyro's bias: each hypothesis carries it as a
+        two-state filter [offset, bias] on the residual heading, inherited by its
+        branches at a switch. A diverging leg turns away from the other, by 8-20
+        degrees within metres of the toe or gently over 50 m, where the legs lie too
+        close for GNSS to tell; its residual departs from the offset the common track
+        before the toe established, and each point's innovation is evidence once (the
+        map's heading error at points a window apart taken as independent; the
+        gyro's error is its own, not shared with the fixes).
+        """
+        rate, var = value
+        net = self.net
+        var = var if var is not None else math.radians(net.gyro_std_dps) ** 2
+        if not math.isfinite(self._yaw_t) or t - self._yaw_t > YAW_GAP_S:
+            # (again) from here: no hypothesis' offset holds across a gap
+            self._yaw_t, self._yaw_rate, self._psi, self._psi_var, self._yaw_s = t, rate, 0.0, 0.0, math.nan
+            for h in self.hyps:
+                h.yaw_t = math.nan
+            return
+        dt = t - self._yaw_t
+        self._psi += 0.5 * (rate + self._yaw_rate) * dt
+        self._psi_var += var * dt * dt
+        self._yaw_t, self._yaw_rate = t, rate
+        top = max(self.hyps, key=lambda h: h.log_w)
+        if math.isfinite(self._yaw_s) and abs(top.state.s - self._yaw_s) < net.yaw_window_m:
+            return
+        self._yaw_s = top.state.s
+        var_map = math.radians(net.map_heading_std_deg) ** 2
+        var_bias = math.radians(net.gyro_bias_std_dps) ** 2
+        # a gyro that fits no path for YAW_MISFITS points in a row is not believed for
+        # YAW_DISTRUST_S (a driver reporting zeros as rates, a gyro mounted turned): its
+        # points still run, its weights are not applied
+        trusted = t >= self._yaw_distrust_until
+        best_fit = math.inf
+        judged = False
+        for h in self.hyps:
+            d = h.state.s
+            z = self._psi - self._path_heading(h, d)    # gyro less map: offset + bias * t + errors
+            if not math.isfinite(h.yaw_t):
+                h.yaw_x, h.yaw_P, h.yaw_t = (z, 0.0), (var_map, 0.0, var_bias), t
+                continue
+            # predict: the offset drifts with the bias; the bias wanders slowly
+            tau = t - h.yaw_t
+            c, b = h.yaw_x
+            pcc, pcb, pbb = h.yaw_P
+            c += b * tau
+            pcc, pcb = pcc + 2.0 * tau * pcb + tau * tau * pbb + self._psi_var, pcb + tau * pbb
+            pbb += (GYRO_BIAS_WALK_RPS * GYRO_BIAS_WALK_RPS) * tau
+            # in a curve, where along it the point lies is as uncertain as s
+            bend = _wrap(self._path_heading(h, d + 1.0) - self._path_heading(h, d - 1.0)) / 2.0
+            S = pcc + var_map + bend * bend * float(h.state.P[kalman.S, kalman.S])
+            y = _wrap(z - c)
+            best_fit = min(best_fit, y * y / S)
+            if trusted:
+                # the likelihood, not just the residual: a hypothesis whose offset is less
+                # known (born since) must not gain by explaining the same turn loosely
+                h.log_w += max(-0.5 * (y * y / S + math.log(S / var_map)), -net.yaw_max_log_odds)
+            kc, kb = pcc / S, pcb / S
+            h.yaw_x = (c + kc * y, b + kb * y)
+            h.yaw_P = ((1.0 - kc) * pcc, (1.0 - kc) * pcb, pbb - kb * pcb)
+            h.yaw_t = t
+            judged = True
+        self._psi_var = 0.0
+        if not judged:
+            return
+        self.counters['gyro heading points judged'] += 1
+        self._yaw_misfits = self._yaw_misfits + 1 if best_fit > 9.0 else 0
+        if self._yaw_misfits >= YAW_MISFITS and trusted:
+            self._yaw_distrust_until = t + YAW_DISTRUST_S
+            self._yaw_misfits = 0
+            self.counters['gyro not believed (fits no path)'] += 1
+
+    def _path_heading(self, h: Hypothesis, d: float) -> float:
+        """The heading of a tram body at path distance d on h's path, in the driving
+        direction: the chord between its bogies (``heading_chord_m`` either side), which
+        also smooths a polyline's kinks as a real track's curve does."""
+        x0, y0 = self._path_xy(h, d - self.net.heading_chord_m)
+        x1, y1 = self._path_xy(h, d + self.net.heading_chord_m)
+        return math.atan2(y1 - y0, x1 - x0)
+
+    def _path_xy(self, h: Hypothesis, d: float) -> tuple[float, float]:
+        tid, s, _ = h.place(d)
+        x, y, _ = self.map.xy_at(tid, s)
+        return x, y
 
     def _lateral(self, h: Hypothesis, t: float, offset: float, var_cross: float,
                  share: float) -> tuple[float, float]:

@@ -3,7 +3,8 @@
 Subscribes (relative names, so a tram namespace works):
     gnss/fix      sensor_msgs/NavSatFix
     tacho/twist   geometry_msgs/TwistStamped (speed in twist.linear.x)
-    imu/data      sensor_msgs/Imu (longitudinal acceleration in linear_acceleration.x)
+    imu/data      sensor_msgs/Imu (longitudinal acceleration in linear_acceleration.x; the
+                  yaw rate in angular_velocity.z where its covariance is given)
 Publishes:
     state         rcas_msgs/TramState at rate_hz
     /diagnostics  diagnostic_msgs/DiagnosticArray at 1 Hz
@@ -133,8 +134,14 @@ class EstimatorNode(ros.GuardedNode):
         norm = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
         if msg.orientation_covariance[0] != -1.0 and abs(norm - 1.0) < 0.01:
             pitch_sin = 2.0 * (q.x * q.z - q.w * q.y)  # world z of the body x axis: its rise, nose up > 0
-        self._log(self.core.add_accel(ros.to_sec(msg.header.stamp), msg.linear_acceleration.x, pitch_sin),
-                  'IMU acceleration')
+        t = ros.to_sec(msg.header.stamp)
+        self._log(self.core.add_accel(t, msg.linear_acceleration.x, pitch_sin), 'IMU acceleration')
+        # angular_velocity_covariance[0] = -1: no rates; else its yaw rate (z, REP 103)
+        # tells the legs of a switch apart by how the tram turns
+        if msg.angular_velocity_covariance[0] != -1.0:
+            var = msg.angular_velocity_covariance[8]
+            self._log(self.core.add_yaw_rate(t, msg.angular_velocity.z, var if var > 0.0 else None),
+                      'IMU yaw rate')
 
     def _log(self, reason: str | None, what: str) -> None:
         if reason is not None:

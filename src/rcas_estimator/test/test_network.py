@@ -374,3 +374,98 @@ def test_running_side_yields_to_fixes_that_can_tell(net):
 def test_running_side_is_checked():
     with pytest.raises(Exception, match='running_side'):
         EstimatorConfig(running_side='middle')
+
+
+def drive_turning(net, branch, seed, gyro='good', lean_m=0.0, white_m=5.0):
+    """Drive 'approach' into ``branch`` at 10 m/s with fixes ``white_m`` white, leaning
+    ``lean_m`` towards the other leg, and an IMU yaw rate: 'good' (the body's true turn, a
+    0.3 deg/s bias, 0.1 deg/s noise), 'zero' (a driver reporting zeros), 'flipped' (mounted
+    upside down) or 'none'; returns how far past the toe the estimate stays p >= 0.9 on
+    ``branch`` from, and the estimator."""
+    other = 'straight' if branch == 'diverging' else 'diverging'
+    rng = np.random.default_rng(seed)
+    est = make_estimator(net, EstimatorConfig(antenna_offset_m=0.0), 'multi_hypothesis')
+
+    def xy(track, d):
+        x, y, _ = net.xy_at(*(('approach', d) if d < 300.0 else (track, d - 300.0)))
+        return x, y
+
+    def heading(d):   # the body's: the chord between its bogies, 10 m apart
+        (x0, y0), (x1, y1) = xy(branch, d - 5.0), xy(branch, d + 5.0)
+        return math.atan2(y1 - y0, x1 - x0)
+
+    last, bad = heading(60.0), 0.0
+    for k in range(350):
+        t = k * 0.1
+        d = 60.0 + SPEED * t
+        x, y = xy(branch, d)
+        ox, oy = xy(other, d)
+        gap = math.hypot(ox - x, oy - y)
+        if lean_m and gap > 1e-3:
+            x, y = x + (ox - x) / gap * lean_m, y + (oy - y) / gap * lean_m
+        var = white_m ** 2 + lean_m ** 2
+        est.add_gnss(t, *net.to_latlon(x + rng.normal(0, white_m), y + rng.normal(0, white_m)),
+                     covariance=(var, 0.0, var))
+        est.add_accel(t, rng.normal(0.0, 0.3))
+        h = heading(d)
+        rate = ((h - last + math.pi) % (2.0 * math.pi) - math.pi) / 0.1
+        last = h
+        rate = {'good': rate + math.radians(0.3 + rng.normal(0.0, 0.1)), 'zero': 0.0, 'flipped': -rate}.get(gyro)
+        if rate is not None:
+            est.add_yaw_rate(t, rate, math.radians(0.1) ** 2)
+        if k % 5 == 0:
+            est.add_speed(t, SPEED + rng.normal(0.0, 0.5))
+        est.process(t)
+        e = est.estimate(t)
+        if d > 300.0 and (e.track_id != branch or e.branch_probability < 0.9):
+            bad = d - 300.0
+    return bad, est
+
+
+@pytest.mark.parametrize('branch', ['diverging', 'straight'])
+def test_the_gyro_tells_the_legs_apart_where_leaning_fixes_cannot(net, branch):
+    # issue 10.6: fixes that lean 3 m towards the other leg (a receiver's slow error) hold
+    # the estimate between the legs; the yaw rate shows which way the body turned. Measured
+    # (10 seeds), p >= 0.9 on the right leg from: straight 42-56 m past the toe without,
+    # 33-44 m with (mean 49 -> 36); diverging 48-55 m, 32-43 m (51 -> 36).
+    without = [drive_turning(net, branch, seed, 'none', lean_m=3.0, white_m=1.0)[0] for seed in range(10)]
+    with_gyro = [drive_turning(net, branch, seed, 'good', lean_m=3.0, white_m=1.0) for seed in range(10)]
+    assert all(b < w for (b, _), w in zip(with_gyro, without, strict=True))   # every seed sooner
+    assert np.mean(without) - np.mean([b for b, _ in with_gyro]) > 8.0
+    assert all(e.counters['gyro heading points judged'] > 25 for _, e in with_gyro)
+
+
+def test_a_gyro_that_lies_delays_the_branch_but_does_not_decide_it(net):
+    # A driver that reports zeros as rates, or an IMU mounted upside down: on the
+    # diverging leg (turning 1.9 deg/s) the estimate still ends on it, later than without
+    # (measured 10 seeds: 39-61 m without, 50-73 m zeros, 57-83 m flipped).
+    for gyro in ('zero', 'flipped'):
+        resolved = [drive_turning(net, 'diverging', seed, gyro)[0] for seed in range(10)]
+        assert max(resolved) < 100.0, gyro
+
+
+def test_a_gyro_that_fits_no_path_is_not_believed():
+    # rates of +-20 deg/s swinging over 19 s on a straight track (another axis wired as z,
+    # say): no path turns so, the gyro is not believed and the fixes keep the estimate
+    net = TrackMap.from_geojson_file(default_map_path('test_network.geojson'))
+    est = make_estimator(net, EstimatorConfig(antenna_offset_m=0.0), 'multi_hypothesis')
+    for k in range(230):     # 'approach' ends at 300 m, the toe
+        t = k * 0.1
+        x, y, _ = net.xy_at('approach', 60.0 + SPEED * t)
+        est.add_gnss(t, *net.to_latlon(x, y), covariance=(1.0, 0.0, 1.0))
+        est.add_yaw_rate(t, math.radians(20.0) * math.sin(t / 3.0), math.radians(0.1) ** 2)
+        if k % 5 == 0:
+            est.add_speed(t, SPEED)
+        est.process(t)
+    assert est.counters['gyro not believed (fits no path)'] >= 1
+    e = est.estimate(t)
+    assert e.valid and e.track_id == 'approach'
+
+
+def test_bad_yaw_rates_are_counted_not_used(net):
+    est = make_estimator(net, EstimatorConfig(antenna_offset_m=0.0), 'multi_hypothesis')
+    assert est.add_yaw_rate(1.0, math.nan) == 'NaN yaw rate'
+    assert est.add_yaw_rate(1.0, 3.0) == 'yaw rate out of range'
+    assert est.add_yaw_rate(1.0, 0.1) is None
+    assert est.add_yaw_rate(0.5, 0.1) == 'stamp not newer than the previous message'
+    assert est.rejected['yaw_rate: NaN yaw rate'] == 1 and est.accepted['yaw_rate'] == 1

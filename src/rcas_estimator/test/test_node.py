@@ -126,6 +126,9 @@ def test_receiver_covariance_and_imu_orientation_reach_the_filter():
             imu.publish(q)
             # sensor QoS keeps 5: let each sample in before the next
             assert spin_until(ex, lambda k=k: node.core.accepted['accel'] > k and node.core.accepted['gnss'] > k)
+        # REP 145: an all-zero covariance is "unknown", the yaw rate is given; element 0 at
+        # -1 says there are no rates (as bringup's sensors write when they have none)
+        assert node.core.accepted['yaw_rate'] == 20
         n = len(states)
         assert spin_until(ex, lambda: len(states) >= n + 2 and states[-1].valid)
         s = states[-1]
@@ -133,6 +136,12 @@ def test_receiver_covariance_and_imu_orientation_reach_the_filter():
         assert math.sqrt(s.covariance[0]) < 0.35
         assert abs(s.acceleration_mps2) < 0.05            # standing: the 0.39 m/s^2 was gravity
         assert node.core.gravity_from == 'IMU orientation'
+        q = Imu()
+        q.header.stamp = ros.to_stamp(t0 + 2.05)
+        q.orientation_covariance[0] = q.angular_velocity_covariance[0] = -1.0
+        imu.publish(q)
+        assert spin_until(ex, lambda: node.core.accepted['accel'] > 20)
+        assert node.core.accepted['yaw_rate'] == 20
         node.destroy_node()
         probe.destroy_node()
 
