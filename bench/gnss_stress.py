@@ -51,6 +51,12 @@ def conditions(quick: bool) -> list[tuple[str, dict, NetworkConfig | None]]:
         out.append((f'outage {s:.0f} s, no fix', dict(CLEAN, outage_s=s, length_m=(2.0 * s + 300.0) * 11.0), None))
         out.append((f'outage {s:.0f} s, drifting fix as FIX', dict(CLEAN, outage_s=s, outage_drift_mps2=0.01,
                                                                    length_m=(2.0 * s + 300.0) * 11.0), None))
+        if s in (120.0, 420.0):
+            out.append((f'outage {s:.0f} s, no fix, with the IMU yaw rate',
+                        dict(CLEAN, outage_s=s, length_m=(2.0 * s + 300.0) * 11.0, gyro=True), None))
+            out.append((f'outage {s:.0f} s, drifting fix as FIX, with the IMU yaw rate',
+                        dict(CLEAN, outage_s=s, outage_drift_mps2=0.01, length_m=(2.0 * s + 300.0) * 11.0,
+                             gyro=True), None))
     out.append(('GNSS only, from standstill', dict(CLEAN, tacho=False, imu=False, outage_s=0.0), None))
     out.append(('GNSS only, starting at 25 m/s', dict(CLEAN, tacho=False, imu=False, outage_s=0.0,
                                                       start_speed_mps=25.0, cruise_mps=20.0), None))

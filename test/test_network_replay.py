@@ -25,11 +25,8 @@ pytestmark = pytest.mark.skipif(not ostrava_map_path().exists(),
                                 reason=f'the Ostrava OSM map is not at {ostrava_map_path()}')
 
 
-@pytest.fixture(scope='module')
-def replayed(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('network')
-    track_map = TrackMap.from_geojson_file(ostrava_map_path())
-    run = simulate_network_run(track_map, route_path(track_map, ROUTE), BUNDLED[0])
+def replay_run(track_map, run, tmp):
+    """Write a run's bag, replay it through one tram's graph: (decoded output, stats)."""
     bag = write_network_bag(track_map, run, tmp / 'route11')
     params = tmp / 'network.yaml'
     params.write_text(f"""/**:
@@ -49,7 +46,32 @@ def replayed(tmp_path_factory):
     map_file: {ostrava_map_path()}
 """)
     stats, _ = replay_bag(bag, tmp / 'out', NS, params_file=params)
-    return track_map, run, read_decoded(tmp / 'out'), stats
+    return read_decoded(tmp / 'out'), stats
+
+
+def off_path_passages(track_map, run, states) -> list[float]:
+    """The toes of the passages whose published estimate is off the true path from 30 m past
+    the clearance point up to 10 m short of the next toe (bringup.network_eval's window)."""
+    t_a = np.array([to_sec(st.header.stamp) - T0 for st in states if st.track_id])
+    d_at = np.interp(t_a, run.t, run.d)
+    ok = np.array([st.track_id in run.route.tracks_between(d - 30.0, d + 30.0)
+                   for st, d in zip([st for st in states if st.track_id], d_at, strict=True)])
+    toes = [p.d_toe for p in run.passages] + [math.inf]
+    bad = []
+    for n, p in enumerate(run.passages):
+        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1] - 10.0)
+        after = (d_at >= p.d_toe + p.clearance_m + 30.0) & (d_at < end)
+        if not ok[after].all():
+            bad.append(p.d_toe)
+    return bad
+
+
+@pytest.fixture(scope='module')
+def replayed(tmp_path_factory):
+    track_map = TrackMap.from_geojson_file(ostrava_map_path())
+    run = simulate_network_run(track_map, route_path(track_map, ROUTE), BUNDLED[0])
+    out, stats = replay_run(track_map, run, tmp_path_factory.mktemp('network'))
+    return track_map, run, out, stats
 
 
 def test_route_passes_at_least_ten_switches(replayed):
@@ -61,7 +83,7 @@ def test_along_track_error_and_branches_through_the_node_graph(replayed):
     track_map, run, out, stats = replayed
     states = out[f'{NS}/state']
     assert len(states) == pytest.approx(10 * stats.bag_duration_s, abs=3)
-    errs, t_rel, on_path = [], [], []
+    errs, t_rel = [], []
     for st in states:
         t = to_sec(st.header.stamp) - T0
         if not st.track_id:
@@ -72,19 +94,36 @@ def test_along_track_error_and_branches_through_the_node_graph(replayed):
         xe, ye, _ = track_map.xy_at(st.track_id, st.s_m)
         errs.append(math.hypot(xe - xt, ye - yt))
         t_rel.append(t)
-        on_path.append(st.track_id in run.route.tracks_between(d - 30.0, d + 30.0))
     errs_a, t_a = np.array(errs), np.array(t_rel)
     outside = (t_a > 10.0) & ~((t_a >= run.outage[0]) & (t_a < run.outage[1] + 5.0))
     rms = float(np.sqrt(np.mean(errs_a[outside] ** 2)))
     print(f'along-track RMS outside the outage: {rms:.2f} m, max {errs_a[outside].max():.1f} m')
     assert rms <= 2.0
-    d_at = np.interp(t_a, run.t, run.d)
-    ok = np.array(on_path)
-    toes = [p.d_toe for p in run.passages] + [math.inf]
-    for n, p in enumerate(run.passages):
-        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1])  # up to the next switch
-        after = (d_at >= p.d_toe + p.clearance_m + 30.0) & (d_at < end)
-        assert ok[after].all(), f'wrong branch after the switch at {p.d_toe:.0f} m'
+    assert off_path_passages(track_map, run, states) == []
+
+
+def test_the_imu_yaw_rate_decides_a_branch_through_the_node_graph(tmp_path):
+    # issue 10.6 through the graph: fixes of sigma 3 m correlated over 10 s that leave the
+    # core estimator on a wrong leg past one of this stretch's 4 facing switches; with the
+    # IMU's yaw rate in the bag's sensor_msgs/Imu every passage is on the right leg
+    from dataclasses import replace
+
+    from rcas_bringup.network_eval import score_run
+    from rcas_bringup.network_scenario import NetworkRunSpec
+
+    track_map = TrackMap.from_geojson_file(ostrava_map_path())
+    spec = NetworkRunSpec(seed=1013, d_from=21677.0, length_m=3000.0, multipath_m=(), slip_mps=0.0,
+                          gnss_model='correlated', gnss_std_m=3.0, gnss_tau_s=10.0, report_covariance=True)
+    route = route_path(track_map, ROUTE)
+    assert score_run(track_map, simulate_network_run(track_map, route, spec), 'multi_hypothesis').wrong_branch == 1
+    run = simulate_network_run(track_map, route, replace(spec, gyro=True))
+    out, _ = replay_run(track_map, run, tmp_path)
+    assert len(run.passages) == 4
+    assert off_path_passages(track_map, run, out[f'{NS}/state']) == []
+    diag = [s for d in out['/diagnostics'] for s in d.status if s.name == f'{NS}/estimator: estimate']
+    last = {kv.key: kv.value for kv in diag[-1].values}
+    assert int(last['gyro heading points judged']) > 200     # every 10 m of the 3 km
+    assert 'gyro not believed (fits no path)' not in last
 
 
 def test_slip_and_multipath_rejected_and_counted(replayed):
