@@ -16,7 +16,7 @@ IMUs do. Each condition drives --runs random stretches of DPO route 11 (seeded):
 * grades of +-2/4/6 % imposed on the route (OSM has no heights) with an
   accelerometer that senses gravity;
 * the correlated fixes again with the IMU's yaw rate (a gyro of 0.1 deg/s noise and
-  a bias of 0.3 deg/s, on a true track 0.5 m off the map's polyline: see
+  a bias of 0.8 deg/s, on a true track 0.5 m off the map's polyline: see
   NetworkRunSpec.gyro).
 
 Printed per condition: wrong-branch rate (still on a wrong leg 30 m past the

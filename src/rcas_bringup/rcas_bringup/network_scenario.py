@@ -124,7 +124,7 @@ class NetworkRunSpec:
     grade: float = 0.0
     gyro: bool = False
     gyro_std_dps: float = 0.1
-    gyro_bias_dps: float = 0.3
+    gyro_bias_dps: float = 0.8    # 1 sigma: ETH-PBL's ASM330LHH read -0.81 deg/s standing
     gyro_chord_m: float = 5.0
     map_error_m: float = 0.5
     map_error_corr_m: float = 20.0

@@ -159,7 +159,7 @@ class NetworkConfig:
     map_heading_std_deg: float = 3.0    # the map's heading at a point (a polyline for a smooth track)
     heading_chord_m: float = 5.0        # half the distance between the bogie pivots: the body's heading is that chord's
     gyro_std_dps: float = 0.1           # a reading's noise where the driver gives no covariance
-    gyro_bias_std_dps: float = 0.5      # an uncalibrated gyro's bias at the start (learned as it drives)
+    gyro_bias_std_dps: float = 1.0      # an uncalibrated gyro's bias at the start (learned standing and driving)
     yaw_max_log_odds: float = 8.0       # at most this much weight lost per point (a bad map vertex)
 
     def __post_init__(self) -> None:
@@ -172,6 +172,7 @@ class NetworkConfig:
 BIRTH_VAR_S_M2 = 1.0   # where two tracks' places along them may differ (their geometry)
 YAW_GAP_S = 0.5        # yaw-rate readings further apart are not integrated across
 GYRO_BIAS_WALK_RPS = math.radians(0.01)   # how fast a gyro's bias wanders, per sqrt(s)
+GYRO_STILL_TAU_S = 5.0  # the standing gyro's bias is averaged over about this long
 YAW_MISFITS = 5        # heading points in a row beyond 3 sigma of every path: the gyro is not believed ...
 YAW_DISTRUST_S = 60.0  # ... for this long
 
@@ -546,6 +547,7 @@ class NetworkEstimator(TrackEstimator):
     _psi_var: float = 0.0          # ... its variance from the readings' noise since the last point
     _yaw_s: float = math.nan       # the best hypothesis' s at the last point judged
     _yaw_misfits = 0               # points in a row that fit no hypothesis' path (beyond 3 sigma)
+    _gyro_still = 0.0              # the yaw rate read while standing: the gyro's bias, rad/s
     _yaw_distrust_until = -math.inf
 
     def _yaw_update(self, t: float, value: tuple[float, float | None]) -> None:
@@ -565,6 +567,14 @@ class NetworkEstimator(TrackEstimator):
         rate, var = value
         net = self.net
         var = var if var is not None else math.radians(net.gyro_std_dps) ** 2
+        # Standing (two tachograph readings of 0 in a row), the gyro reads its own bias:
+        # learned over ~GYRO_STILL_TAU_S and taken off every reading (a real MEMS gyro
+        # read -0.81 deg/s at a station: ETH-PBL's Modena recording).
+        if len(self._speeds) >= 2 and self._speeds[-1][1] == 0.0 == self._speeds[-2][1] \
+                and t - self._speeds[-1][0] < 1.0 and math.isfinite(self._yaw_t):
+            k = min(max(t - self._yaw_t, 0.0) / GYRO_STILL_TAU_S, 1.0)
+            self._gyro_still += k * (rate - self._gyro_still)
+        rate -= self._gyro_still
         if not math.isfinite(self._yaw_t) or t - self._yaw_t > YAW_GAP_S:
             # (again) from here: no hypothesis' offset holds across a gap
             self._yaw_t, self._yaw_rate, self._psi, self._psi_var, self._yaw_s = t, rate, 0.0, 0.0, math.nan

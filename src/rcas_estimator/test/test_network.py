@@ -427,7 +427,7 @@ def test_the_gyro_tells_the_legs_apart_where_leaning_fixes_cannot(net, branch):
     # issue 10.6: fixes that lean 3 m towards the other leg (a receiver's slow error) hold
     # the estimate between the legs; the yaw rate shows which way the body turned. Measured
     # (10 seeds), p >= 0.9 on the right leg from: straight 42-56 m past the toe without,
-    # 33-44 m with (mean 49 -> 36); diverging 48-55 m, 32-43 m (51 -> 36).
+    # 33-42 m with (mean 49 -> 36); diverging 48-55 m, 32-43 m (51 -> 37).
     without = [drive_turning(net, branch, seed, 'none', lean_m=3.0, white_m=1.0)[0] for seed in range(10)]
     with_gyro = [drive_turning(net, branch, seed, 'good', lean_m=3.0, white_m=1.0) for seed in range(10)]
     assert all(b < w for (b, _), w in zip(with_gyro, without, strict=True))   # every seed sooner
@@ -438,7 +438,7 @@ def test_the_gyro_tells_the_legs_apart_where_leaning_fixes_cannot(net, branch):
 def test_a_gyro_that_lies_delays_the_branch_but_does_not_decide_it(net):
     # A driver that reports zeros as rates, or an IMU mounted upside down: on the
     # diverging leg (turning 1.9 deg/s) the estimate still ends on it, later than without
-    # (measured 10 seeds: 39-61 m without, 50-73 m zeros, 57-83 m flipped).
+    # (measured 10 seeds: 34-63 m without, 54-75 m zeros, 60-73 m flipped).
     for gyro in ('zero', 'flipped'):
         resolved = [drive_turning(net, 'diverging', seed, gyro)[0] for seed in range(10)]
         assert max(resolved) < 100.0, gyro
