@@ -34,9 +34,9 @@ Where the IMU gives its yaw rate (``angular_velocity.z``), the heading it integr
 is weighed against each hypothesis' path every ``yaw_window_m`` of track: the legs
 of a facing switch turn apart at once, while the fixes can tell them apart only when
 they lie metres apart. The map's heading error (``map_heading_std_deg``, a polyline
-for a curved track), the gyro's bias (learned per hypothesis) and the place along a
-curve (as uncertain as s) make the variance; a gyro that fits no path is not
-believed for a minute.
+for a curved track), the gyro's bias (learned standing, and per hypothesis while it
+drives) and the place along a curve (as uncertain as s) make the variance; a gyro
+that fits no path is not believed for a minute.
 
 Where the network's running side is known (``running_side``: trams keep right, say),
 each track of a double-track street is driven one way. Two such tracks lie 3.5-4 m
@@ -595,44 +595,48 @@ class NetworkEstimator(TrackEstimator):
         # YAW_DISTRUST_S (a driver reporting zeros as rates, a gyro mounted turned): its
         # points still run, its weights are not applied
         trusted = t >= self._yaw_distrust_until
-        best_fit = math.inf
-        judged = False
-        for h in self.hyps:
-            d = h.state.s
-            z = self._psi - self._path_heading(h, d)    # gyro less map: offset + bias * t + errors
-            if not math.isfinite(h.yaw_t):
-                h.yaw_x, h.yaw_P, h.yaw_t = (z, 0.0), (var_map, 0.0, var_bias), t
-                continue
-            # predict: the offset drifts with the bias; the bias wanders slowly
-            tau = t - h.yaw_t
-            c, b = h.yaw_x
-            pcc, pcb, pbb = h.yaw_P
-            c += b * tau
-            pcc, pcb = pcc + 2.0 * tau * pcb + tau * tau * pbb + self._psi_var, pcb + tau * pbb
-            pbb += (GYRO_BIAS_WALK_RPS * GYRO_BIAS_WALK_RPS) * tau
-            # in a curve, where along it the point lies is as uncertain as s
-            bend = _wrap(self._path_heading(h, d + 1.0) - self._path_heading(h, d - 1.0)) / 2.0
-            S = pcc + var_map + bend * bend * float(h.state.P[kalman.S, kalman.S])
-            y = _wrap(z - c)
-            best_fit = min(best_fit, y * y / S)
-            if trusted:
-                # the likelihood, not just the residual: a hypothesis whose offset is less
-                # known (born since) must not gain by explaining the same turn loosely
-                h.log_w += max(-0.5 * (y * y / S + math.log(S / var_map)), -net.yaw_max_log_odds)
-            kc, kb = pcc / S, pcb / S
-            h.yaw_x = (c + kc * y, b + kb * y)
-            h.yaw_P = ((1.0 - kc) * pcc, (1.0 - kc) * pcb, pbb - kb * pcb)
-            h.yaw_t = t
-            judged = True
+        fits = [f for f in (self._heading_point(h, t, var_map, var_bias, trusted) for h in self.hyps)
+                if f is not None]
         self._psi_var = 0.0
-        if not judged:
+        if not fits:
             return
+        best_fit = min(fits)
         self.counters['gyro heading points judged'] += 1
         self._yaw_misfits = self._yaw_misfits + 1 if best_fit > 9.0 else 0
         if self._yaw_misfits >= YAW_MISFITS and trusted:
             self._yaw_distrust_until = t + YAW_DISTRUST_S
             self._yaw_misfits = 0
             self.counters['gyro not believed (fits no path)'] += 1
+
+    def _heading_point(self, h: Hypothesis, t: float, var_map: float, var_bias: float,
+                       trusted: bool) -> float | None:
+        """One heading point of h: its [offset, bias] filter updated, its weight too when
+        the gyro is ``trusted``; the squared normalised innovation (None: h's first point)."""
+        d = h.state.s
+        z = self._psi - self._path_heading(h, d)    # gyro less map: offset + bias * t + errors
+        if not math.isfinite(h.yaw_t):
+            h.yaw_x, h.yaw_P, h.yaw_t = (z, 0.0), (var_map, 0.0, var_bias), t
+            return None
+        # predict: the offset drifts with the bias; the bias wanders slowly
+        tau = t - h.yaw_t
+        c, b = h.yaw_x
+        pcc, pcb, pbb = h.yaw_P
+        c += b * tau
+        pcc, pcb = pcc + 2.0 * tau * pcb + tau * tau * pbb + self._psi_var, pcb + tau * pbb
+        pbb += (GYRO_BIAS_WALK_RPS * GYRO_BIAS_WALK_RPS) * tau
+        # in a curve, where along it the point lies is as uncertain as s
+        bend = _wrap(self._path_heading(h, d + 1.0) - self._path_heading(h, d - 1.0)) / 2.0
+        S = pcc + var_map + bend * bend * float(h.state.P[kalman.S, kalman.S])
+        y = _wrap(z - c)
+        if trusted:
+            # the likelihood, not just the residual: a hypothesis whose offset is less
+            # known (born since) must not gain by explaining the same turn loosely
+            h.log_w += max(-0.5 * (y * y / S + math.log(S / var_map)), -self.net.yaw_max_log_odds)
+        kc, kb = pcc / S, pcb / S
+        h.yaw_x = (c + kc * y, b + kb * y)
+        h.yaw_P = ((1.0 - kc) * pcc, (1.0 - kc) * pcb, pbb - kb * pcb)
+        h.yaw_t = t
+        return y * y / S
 
     def _path_heading(self, h: Hypothesis, d: float) -> float:
         """The heading of a tram body at path distance d on h's path, in the driving
