@@ -2,6 +2,7 @@
 
     python -m rcas_sim.explain --out out/assess                 # every missed conflict of a sweep
     python -m rcas_sim.explain --out out/assess --seed 7 --tram 10003 [--window-s 10]
+    python -m rcas_sim.explain --out out/assess --seed 1 --tram 10709 --t 30.7 --alert   # any warning
 
 The task is run again from its spec (``OUT/tasks/task_SEED.json``): the run without the
 system for the conflict and its last moment, then the run with it up to the conflict,
@@ -90,6 +91,18 @@ def explain(track_map, lines, spec: TaskSpec, tram: int, t: float | None = None,
                        judged_on, window(watch.get(c['other'], [])), hit)
 
 
+def explain_alert(track_map, lines, spec: TaskSpec, tram: int, t: float, window_s: float = 10.0,
+                  config: ChainConfig | None = None) -> tuple[WatchRow, ...]:
+    """Run the task again with the system up to ``t`` + 1 s and return ``tram``'s ticks of the
+    ``window_s`` before: what its decision saw when it warned at ``t`` (a nuisance WARNING of
+    the sweep's alerts, say, where there is no conflict to explain)."""
+    config = config or ChainConfig.from_file()
+    without = run_task(track_map, lines, spec, system=False, config=config)
+    watch: dict[int, list[WatchRow]] = {tram: []}
+    run_task(track_map, lines, spec, given=without.applied, watch=watch, config=config, until_s=t + 1.0)
+    return tuple(r for r in watch[tram] if t - window_s <= r.t < t + 1.0 - 1e-6)
+
+
 def _f(x: float, digits: int = 1) -> str:
     return f'{x:.{digits}f}' if math.isfinite(x) else '—'
 
@@ -145,9 +158,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--tram', type=int, help='the tram that ran into the other (with --seed)')
     ap.add_argument('--t', type=float, help='about when (with --seed; default its first conflict)')
     ap.add_argument('--window-s', type=float, default=10.0)
+    ap.add_argument('--alert', action='store_true',
+                    help="the tram's warning at --t, not a conflict (a nuisance WARNING, say)")
     args = ap.parse_args(argv)
     if args.seed is not None and args.tram is None:
         ap.error('--seed needs --tram')
+    if args.alert and (args.seed is None or args.t is None):
+        ap.error('--alert needs --seed, --tram and --t')
     if args.seed is not None:
         wanted = [(args.seed, args.tram, args.t)]
     else:
@@ -165,6 +182,11 @@ def main(argv: list[str] | None = None) -> int:
         if not task.exists():
             print(f'{task}: no such task', file=sys.stderr)
             return 1
+        if args.alert:
+            rows = explain_alert(track_map, lines, spec_of(json.loads(task.read_text())), tram, t, args.window_s)
+            print(f'seed {seed}: tram {tram} in the {args.window_s:.0f} s up to its alert at {t:.1f} s')
+            print('\n'.join(_rows(rows, [t], 0.5)), end='\n\n', flush=True)
+            continue
         e = explain(track_map, lines, spec_of(json.loads(task.read_text())), tram, t, args.window_s)
         print(table(e), end='\n\n', flush=True)
     return 0

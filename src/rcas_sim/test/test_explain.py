@@ -56,6 +56,24 @@ def test_a_conflict_explained_tick_by_tick(ostrava, tmp_path):
         explain(track_map, lines, SPEC, 10005)
 
 
+def test_any_warning_explained_tick_by_tick(ostrava, tmp_path):
+    # a warning that is no conflict's (a nuisance one, say): the ticks up to it, from the
+    # run with the system; the tick of its onset is a WARNING
+    from rcas_sim.explain import explain_alert
+
+    track_map, lines = ostrava
+    with_system = run_task(track_map, lines, SPEC, given=run_task(track_map, lines, SPEC, system=False).applied)
+    w = with_system.warnings[0]
+    rows = explain_alert(track_map, lines, SPEC, w.tram, w.t, window_s=2.0)
+    assert rows[0].t == pytest.approx(w.t - 2.0, abs=0.05) and rows[-1].t == pytest.approx(w.t + 0.9, abs=0.05)
+    onset = next(r for r in rows if abs(r.t - w.t) < 1e-6)
+    assert onset.level == 2 and onset.judged
+    (tmp_path / 'tasks').mkdir()
+    (tmp_path / 'tasks' / 'task_6.json').write_text(json.dumps({'spec': asdict(SPEC)}))
+    assert main(['--out', str(tmp_path), '--seed', '6', '--tram', str(w.tram), '--t', str(w.t),
+                 '--alert', '--window-s', '1']) == 0
+
+
 # lines 4 and 8, a signal run at every red: tram 10012 runs into 10106 at a merge at 77.7 s
 FLANK = TaskSpec(seed=4, duration_s=80.0, warmup_s=20.0, refs=('4', '8'),
                  hazards=Hazards(runs_signal_per_red=1.0, runs_signal_per_h=30.0))
