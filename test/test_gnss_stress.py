@@ -92,3 +92,35 @@ def test_down_grades_with_gravity_in_the_accelerometer(ostrava):
     scores = runs(ostrava, 4, track_map=graded, grade=0.04, **CLEAN)
     rms = [s.downgrade_speed_rms_mps for s in scores]
     assert np.mean(rms) <= 0.3 and max(rms) < 0.45, rms   # (one run: 0.39, its flat twin has the same 0.66 m/s peak)
+
+
+def test_the_scenario_gyro_sees_a_track_that_is_not_the_map(ostrava):
+    # NetworkRunSpec.gyro: the body's heading on a true track 0.5 m off the polyline
+    # (Gauss-Markov over 20 m). Over each 10 m driven, the gyro's heading change against the
+    # map's body heading (its chord, +-5 m) is off by 3.6 deg RMS (measured: 3.62 here, 3.5-3.8
+    # over 6 runs); on the map itself only by the gyro's noise (0.04 deg, no bias drawn).
+    flat, full = ostrava
+
+    def residual_deg(map_error_m: float) -> float:
+        spec = NetworkRunSpec(seed=1000, d_from=5000.0, length_m=3000.0, gyro=True, map_error_m=map_error_m,
+                              gyro_bias_dps=0.0, **CLEAN)
+        run = simulate_network_run(flat, full, spec)
+        t = np.array([x for x, _ in run.yaw])
+        r = np.array([w for _, w in run.yaw])
+        psi = np.concatenate([[0.0], np.cumsum(0.5 * (r[1:] + r[:-1]) * np.diff(t))])
+
+        def heading(d: float) -> float:
+            (x0, y0), (x1, y1) = (flat.xy_at(*run.route.place(min(max(x, 0.0), run.route.length_m))[:2])[:2]
+                                  for x in (d - 5.0, d + 5.0))
+            return math.atan2(y1 - y0, x1 - x0)
+
+        res, j0 = [], 0
+        for j in range(len(t)):
+            if run.d[j] - run.d[j0] >= 10.0:
+                turned = (heading(run.d[j]) - heading(run.d[j0]) + math.pi) % (2.0 * math.pi) - math.pi
+                res.append(math.degrees(psi[j] - psi[j0] - turned))
+                j0 = j
+        return float(np.sqrt(np.mean(np.square(res))))
+
+    assert 2.5 < residual_deg(0.5) < 5.0
+    assert residual_deg(0.0) < 0.5
