@@ -111,6 +111,12 @@ def test_every_node_killed_in_turn_is_told_restarted_and_counted(tmp_path):
                 return any(t > after and w.judged for t, w in warnings[-5:])
 
             assert spin_until(ex, lambda: judging(0.0), timeout_s=40.0), out.lines[-30:]
+            # The collision node judges from its start while its inputs' grace runs
+            # (radio_timeout_s, 2.5 s); a V2X bridge slower to start than that (a loaded
+            # machine: 1 run in 4 beside a city sweep) is missed only then. Steady means
+            # judging after the grace.
+            first = next(t for t, w in warnings if w.judged)
+            assert spin_until(ex, lambda: judging(first + 5.0), timeout_s=40.0), out.lines[-30:]
             for exe, node in (('estimator_node', 'estimator'), ('braking_node', 'braking'),
                               ('v2x_bridge_node', 'v2x_bridge'), ('collision_node', 'collision'),
                               ('driver_alert_node', 'driver_alert')):
