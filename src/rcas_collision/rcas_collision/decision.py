@@ -543,11 +543,11 @@ def min_separation(placed: Placed, my_t: np.ndarray, my_s: np.ndarray, config: D
             # to see me and stop (t_r, then its braking) can stop itself.
             t_out = float(my_t[-1]) + config.reaction_time_s + v_o / config.other_braking_mps2
         if short > 0.0:
-            # Short by less than d_s only matters while it comes on: standing there, I am
-            # seen as standing fouling it would be. Judged by the stop alone, a tram moving
-            # off towards its signal 300 m (22 s) before the other reached the merge was
-            # warned at each of five starts (city seed 1, 155-168 s), as stopping in the
-            # zone itself was not.
+            # Stopping short by less than d_s (my place may be wrong by that much) matters
+            # only to a tram that arrives before it could see me standing and stop: as when
+            # I stop inside the zone. Judged by the stop alone, a tram moving off towards
+            # its signal while the other was 300 m (22 s) from the merge was warned at each
+            # of five starts (city seed 1, 155-168 s).
             if o_in > t_out:
                 return max(short, placed.other_to_conflict_m - travelled_m(t_out, v_o, a_o))
             return short
