@@ -227,18 +227,17 @@ def imu_bins(samples: list[ImuSample], period_s: float) -> Iterator[tuple[float,
 
 
 def fix_message(t_utc: float, pvt: Pvt, cov: Cov | None) -> Any:
+    """The NavSatFix of a NAV-PVT (bringup.sensors builds it; status and covariance are the receiver's)."""
     from sensor_msgs.msg import NavSatFix, NavSatStatus
 
-    from rcas_common import ros
+    from rcas_bringup.sensors import gnss_fix
 
-    msg = NavSatFix()
-    msg.header.stamp, msg.header.frame_id = ros.to_stamp(t_utc), 'gnss'
+    msg = gnss_fix(t_utc, pvt.lat_deg, pvt.lon_deg, pvt.h_acc_m, pvt.height_m)
     if not pvt.fix_ok or pvt.fix_type not in (2, 3, 4):
         msg.status.status = NavSatStatus.STATUS_NO_FIX
     else:
         msg.status.status = NavSatStatus.STATUS_GBAS_FIX if pvt.carrier == 2 else NavSatStatus.STATUS_FIX
     msg.status.service = NavSatStatus.SERVICE_GPS | NavSatStatus.SERVICE_GALILEO
-    msg.latitude, msg.longitude, msg.altitude = pvt.lat_deg, pvt.lon_deg, pvt.height_m
     if cov is not None:
         # NED to ENU: east-east, east-north, east-up (up = -down) ...
         msg.position_covariance = [cov.ee, cov.ne, -cov.ed, cov.ne, cov.nn, -cov.nd, -cov.ed, -cov.nd, cov.dd]
@@ -251,9 +250,8 @@ def fix_message(t_utc: float, pvt: Pvt, cov: Cov | None) -> Any:
 
 
 def imu_message(t_utc: float, group: list[ImuSample], forward: str) -> Any:
-    from sensor_msgs.msg import Imu
-
-    from rcas_common import ros
+    """The Imu of one bin of samples (bringup.sensors builds it, REP 145's conventions in one place)."""
+    from rcas_bringup.sensors import imu_accel
 
     n = len(group)
     axis, sign = _FORWARD[forward]
@@ -263,16 +261,10 @@ def imu_message(t_utc: float, group: list[ImuSample], forward: str) -> Any:
     mean_yaw = sum(yaw) / n
     var_yaw = sum((w - mean_yaw) ** 2 for w in yaw) / max(n - 1, 1) / n   # of the bin's mean
     var_acc = sum((s.accel_mps2[axis] - acc[axis]) ** 2 for s in group) / max(n - 1, 1) / n
-    msg = Imu()
-    msg.header.stamp, msg.header.frame_id = ros.to_stamp(t_utc), 'imu'
-    msg.orientation_covariance[0] = -1.0
-    msg.linear_acceleration.x = sign * acc[axis]
+    msg = imu_accel(t_utc, sign * acc[axis], math.sqrt(var_acc), mean_yaw,
+                    math.sqrt(max(var_yaw, GYRO_RAD_PER_LSB ** 2)))
     msg.linear_acceleration.y = left_sign * acc[left_axis]
     msg.linear_acceleration.z = acc[2]
-    msg.linear_acceleration_covariance = [var_acc, 0.0, 0.0, 0.0, var_acc, 0.0, 0.0, 0.0, var_acc]
-    msg.angular_velocity.z = mean_yaw
-    w = max(var_yaw, GYRO_RAD_PER_LSB ** 2)
-    msg.angular_velocity_covariance = [w, 0.0, 0.0, 0.0, w, 0.0, 0.0, 0.0, w]
     return msg
 
 
