@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from rcas_bringup.bags import read_decoded
+from rcas_bringup.network_eval import NEXT_TOE_MARGIN_M
 from rcas_bringup.network_scenario import BUNDLED, ROUTE, route_path, simulate_network_run, write_network_bag
 from rcas_bringup.replay import replay_bag
 from rcas_common.paths import ostrava_map_path
@@ -59,7 +60,7 @@ def off_path_passages(track_map, run, states) -> list[float]:
     toes = [p.d_toe for p in run.passages] + [math.inf]
     bad = []
     for n, p in enumerate(run.passages):
-        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1] - 10.0)
+        end = min(p.d_toe + p.clearance_m + 150.0, toes[n + 1] - NEXT_TOE_MARGIN_M)
         after = (d_at >= p.d_toe + p.clearance_m + 30.0) & (d_at < end)
         if not ok[after].all():
             bad.append(p.d_toe)
