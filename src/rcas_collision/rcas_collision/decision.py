@@ -313,6 +313,35 @@ def _its_paths(track_map: TrackMap, track_id: str, s_m: float, direction: int,
 
 
 _LOCATED: dict[tuple, tuple[tuple[Projection, int], ...]] = {}
+_CAM_XY: dict[tuple, tuple[float, float]] = {}
+
+# How far along its own paths a tram is followed to a merge with mine: 20 s at its speed, and
+# 50 m more (a tram standing at the signal before the merge).
+FLANK_REACH_S, FLANK_REACH_M = 20.0, 50.0
+
+
+def _cam_xy(other: Other, track_map: TrackMap) -> tuple[float, float]:
+    """The other's CAM position in the map's CRS, remembered as :func:`_located` is."""
+    key = (track_map.digest, other.latitude_deg, other.longitude_deg)
+    hit = _CAM_XY.get(key)
+    if hit is None:
+        if len(_CAM_XY) >= 4096:
+            _CAM_XY.clear()
+        hit = _CAM_XY[key] = track_map.to_xy(other.latitude_deg, other.longitude_deg)
+    return hit
+
+
+def out_of_reach(other: Other, x_m: float, y_m: float, track_map: TrackMap, config: DecisionConfig,
+                 horizon_m: float) -> bool:
+    """Whether the other is too far from (x, y) to be placed on any path of mine.
+
+    A path is never shorter than the straight line: a tram placed on my paths lies within
+    the horizon of me, one merging within its reach of the merge, its CAM within
+    ``max_lateral_m`` of its track. So this is what :func:`place` would find, only cheaper
+    than projecting most of a city's trams each tick."""
+    ox, oy = _cam_xy(other, track_map)
+    bound = horizon_m + other.speed_mps * FLANK_REACH_S + FLANK_REACH_M + config.max_lateral_m + 1.0
+    return math.hypot(ox - x_m, oy - y_m) > bound    # NaN: not out of reach, place judges it
 
 
 def _located(other: Other, track_map: TrackMap, radius_m: float) -> tuple[tuple[Projection, int], ...]:
@@ -406,7 +435,7 @@ def place(other: Other, own: Own, track_map: TrackMap, config: DecisionConfig,
         # point (waiting at the signal) cannot reach my path.
         standing = other.speed_mps < 0.1
         my_tracks = ahead.first
-        reach = other.speed_mps * 20.0 + 50.0
+        reach = other.speed_mps * FLANK_REACH_S + FLANK_REACH_M
         widened = stale_widening_m(other, -1, travel, age, config)   # towards the merge
         for its_path in _its_paths(track_map, proj.track_id, proj.s_m, other_dir, reach):
             d_other = 0.0
@@ -747,10 +776,13 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     for tid, s, direction, _ in places:
         here = replace(own, track_id=tid, s_m=s, direction=direction)
         paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
-        placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh) if p is not None]
+        x0, y0, _ = track_map.xy_at(tid, s)
+        placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh
+                               if not out_of_reach(o, x0, y0, track_map, config, horizon)) if p is not None]
         if lost_note:
             continue    # one lost tram that matters is enough to say so; no need to place the rest
         lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
+                         and not out_of_reach(o, x0, y0, track_map, config, horizon)
                          and place(o, here, track_map, config, horizon, paths) is not None]
         if lost_relevant:
             ids = ', '.join(str(o.station_id) for o in lost_relevant)
