@@ -17,6 +17,7 @@ import hashlib
 import json
 import math
 from bisect import bisect_left, bisect_right
+from collections import Counter
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -758,7 +759,13 @@ class TrackMap:
         """The direction trams drive each track of a double-track street in, when the network
         runs on ``side`` ('right': the parallel track is on the driver's left). Tracks with no
         parallel track beside them for most of their length (single track, terminal loops,
-        junction pieces) are not in the result: either direction. Computed once per side."""
+        junction pieces) are not in the result: either direction. Computed once per side.
+
+        Each sample along a track votes for the side of the parallel tracks beside it, each
+        weighed by how many samples it is beside: in pointwork a junction piece may pass
+        nearer on the other side for a sample (the nearest one alone left Ostrava's
+        way/323347764 beside way/323347763 unassigned, and a tram's estimate drove it the
+        wrong way for 20 s, city seed 25)."""
         if side not in RUNNING_SIDES:
             raise TrackMapError(f'running side must be one of {RUNNING_SIDES}, got {side!r}')
         hit = self._running.get(side)
@@ -766,23 +773,26 @@ class TrackMap:
             return hit
         out: dict[str, int] = {}
         for tid, track in self.tracks.items():
-            votes = 0
-            samples = 0
+            seen: list[dict[str, int]] = []     # per sample: each parallel track beside it, its side
             for s in np.arange(step_m / 2.0, track.length_m, step_m):
                 x, y, _ = self.xy_at(tid, float(s))
                 ux, uy = self.tangent_at(tid, float(s))
-                samples += 1
-                side_of = 0
+                here: dict[str, int] = {}
                 for proj in self.nearby(x, y, within_m[1]):
-                    if proj.track_id == tid or proj.distance_m < within_m[0]:
+                    if proj.track_id == tid or proj.distance_m < within_m[0] or proj.track_id in here:
                         continue
                     if abs(proj.ux * ux + proj.uy * uy) < 0.95:
                         continue   # not parallel (a crossing or a switch's diverging leg)
                     px, py, _ = self.xy_at(proj.track_id, proj.s_m)
-                    side_of = 1 if ux * (py - y) - uy * (px - x) > 0.0 else -1   # +1: it is on the left
-                    break
-                votes += side_of
-            if samples and abs(votes) > 0.5 * samples:
+                    here[proj.track_id] = 1 if ux * (py - y) - uy * (px - x) > 0.0 else -1   # +1: on the left
+                seen.append(here)
+            # each track beside it weighs by how much of its length it runs beside it
+            beside = Counter(k for here in seen for k in here)
+            votes = 0
+            for here in seen:
+                lean = sum(side * beside[k] for k, side in here.items())
+                votes += (lean > 0) - (lean < 0)
+            if seen and abs(votes) > 0.5 * len(seen):
                 left = 1 if votes > 0 else -1     # +1: the parallel track is left of increasing s
                 out[tid] = left if side == 'right' else -left
         self._running[side] = out

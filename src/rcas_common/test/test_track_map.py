@@ -447,3 +447,19 @@ def test_nearby_in_python_floats_is_the_vectorised_answer_to_the_bit(net):
     # far from every track: nothing, either way
     x, y, _ = net.xy_at(next(iter(net.tracks)), 0.0)
     assert net.nearby(x + 5000.0, y + 5000.0, 10.0) == [] == vectorised(x + 5000.0, y + 5000.0, 10.0)
+
+
+@pytest.mark.skipif(not __import__('rcas_common.paths', fromlist=['x']).ostrava_map_path().exists(),
+                    reason='Ostrava map not present')
+def test_ostrava_running_directions_hold_in_pointwork():
+    from rcas_common.paths import ostrava_map_path
+
+    m = TrackMap.from_geojson_file(ostrava_map_path())
+    right = m.running_directions('right')
+    # way/323347764 runs 3.2-3.8 m beside way/323347763 for its whole 54 m; a junction piece
+    # passes 2.3 m on its other side at one sample: it is still 763's pair, driven the other way
+    # (their s run opposite ways, so both +1)
+    assert right['way/323347763'] == 1 and right['way/323347764'] == 1
+    # the middle track of three (a siding between the two running lines) is driven either way
+    assert 'way/29045663' not in right
+    assert 265 <= len(right) <= 280 and len(right) < len(m.tracks) == 320

@@ -368,12 +368,22 @@ class NetworkEstimator(TrackEstimator):
                 P = state.P.copy()
                 P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], var_fix) if fix.cov is None else var_fix
                 P[kalman.V, kalman.V] = var_v
-                self.hyps.append(Hypothesis([leg], kalman.with_bias(FilterState(t, state.x, P), self._bias_var())))
+                # driving a one-way track against its way: as much less likely as a birth so
+                # (relocalised from a wrong leg onto a double-track street, city seed 25's
+                # tram took the parallel track the wrong way on half a second of fixes leaning
+                # 3.9 m towards it, and judged its follower's track empty for 20 s)
+                prior = -self.net.wrong_way_birth_log_odds if self._against(proj.track_id, direction) else 0.0
+                self.hyps.append(Hypothesis([leg], kalman.with_bias(FilterState(t, state.x, P), self._bias_var()),
+                                            prior))
         self._last_fix_t = t
         self.lost_reason = ''
         self._unfit = []
-        # what the fixes' errors were like before (an inertial drift, say) says nothing now
-        self._receiver = self._new_receiver()
+        # What the fixes' errors were like before (an inertial drift, say) is learned again,
+        # from the slow share learned so far: the receiver is the same, and restarted as
+        # white its fixes weighed 3.9 m to the wrong parallel track as 7 independent ones
+        # in 0.7 s (city seed 25: 4.6 log-units of running-side prior overturned)
+        self._receiver = ReceiverModel(max(self._receiver.share, self.net.correlated_share),
+                                       self.net.learn_correlation, self.net.learn_tau)
         self._normalise()
 
     _started = False

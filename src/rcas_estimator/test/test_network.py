@@ -469,3 +469,42 @@ def test_bad_yaw_rates_are_counted_not_used(net):
     assert est.add_yaw_rate(1.0, 0.1) is None
     assert est.add_yaw_rate(0.5, 0.1) == 'stamp not newer than the previous message'
     assert est.rejected['yaw_rate: NaN yaw rate'] == 1 and est.accepted['yaw_rate'] == 1
+
+
+def test_relocalised_onto_a_double_track_street_it_keeps_its_running_side(net):
+    # City seed 25: relocalised beside a parallel track, its receiver restarted as white and
+    # no running-side prior, a tram took the parallel track the wrong way on 0.7 s of fixes
+    # leaning towards it. Relocalisation keeps the receiver's slow share learned so far, and a
+    # candidate against the running way starts as a birth so does: 100 times less likely.
+    rng = np.random.default_rng(4)
+    est = NetworkEstimator(net, EstimatorConfig(track_id='parallel', direction=1, running_side='right'))
+    bias, phi = rng.normal(0.0, 2.0, 2), math.exp(-0.1 / 30.0)
+    # 'straight' (run -s) lies 4 m to the left of 'parallel' driven +s (the way it is run) there
+    (x0, y0, _), (x1, y1, _) = net.xy_at('parallel', 100.0), net.xy_at('parallel', 101.0)
+    left = np.array([-(y1 - y0), x1 - x0]) / math.hypot(x1 - x0, y1 - y0)
+    share_before, at_reloc, on = None, None, []
+    for k in range(850):
+        t = k * 0.1
+        if k == 600:
+            share_before = est._receiver.share
+            top = max(est.hyps, key=lambda h: h.log_w)
+            est.hyps = [top]   # diverged: 150 m behind and reversing
+            top.state = kalman.FilterState(top.state.t, np.array([top.state.s - 150.0, -30.0, 0.0, 0.0]), top.state.P)
+        x, y, _ = net.xy_at('parallel', 20.0 + 6.0 * t)
+        bias = phi * bias + math.sqrt(1.0 - phi * phi) * rng.normal(0.0, 2.0, 2)
+        e = bias + rng.normal(0.0, 0.5, 2) + (2.5 * left if k >= 600 else 0.0)   # leaning 2.5 m to 'straight'
+        est.add_gnss(t, *net.to_latlon(x + e[0], y + e[1]), covariance=(4.25, 0.0, 4.25))
+        if k % 5 == 0:
+            est.add_speed(t, 6.0 + rng.normal(0.0, 0.2))
+        est.add_accel(t, rng.normal(0.0, 0.1))
+        est.process(t)
+        if at_reloc is None and est.counters['relocalisations']:
+            at_reloc = est._receiver.share, {(h.legs[0].track_id, h.legs[0].direction): h.log_w for h in est.hyps}
+        got = est.estimate(t)
+        if k > 600:
+            on.append(got is not None and got.valid and got.track_id == 'parallel')
+    assert est.counters['relocalisations'] == 1
+    share, weights = at_reloc
+    assert share_before > 0.5 and share == share_before        # not restarted as white
+    assert weights[('parallel', 1)] - weights[('straight', 1)] == pytest.approx(math.log(100.0))
+    assert sum(on) >= 0.95 * len(on), f'on its own track {sum(on)} of {len(on)} ticks after relocalising'
