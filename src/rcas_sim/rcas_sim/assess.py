@@ -227,7 +227,7 @@ def table(s: Summary) -> str:
         + ', '.join(c or 'unrecorded' for c in s.codes),
         '| metric | value [95 % interval] |', '|---|---|',
         f'| conflicts (collisions without the system) | {s.conflicts}, and {s.diverged} that did not arise '
-        'with it (neither warned nor collided) |',
+        'with it (neither warned nor collided, or warned of another tram) |',
         f'| missed warnings | {s.missed.count} of {s.missed.trials}: {ci(s.missed)}; one-sided 95 % upper bound '
         f'{s.missed.upper_one_sided:.3g} |',
         f'| warning lead before the last moment, 5 / 50 / 95 % [s] | {q[0]:.1f} / {q[1]:.1f} / {q[2]:.1f} |',

@@ -99,7 +99,10 @@ def score(spec: TaskSpec, with_system: Any, without: Any, config: ChainConfig | 
         # With the system the traffic may have gone otherwise before the hazard came to a
         # head (a warned driver ahead braked, say): neither warned nor collided, the
         # conflict did not arise, and says nothing of a warning either way.
-        outcome = ('collided' if collided else 'diverged' if not alerted
+        # Nor did it arise when the tram it ran into was not ahead of it when it was warned
+        # (the warning was of another tram: judged on the run with the system, no last moment).
+        arose = alerted and (judged_on == 'without' or math.isfinite(last))
+        outcome = ('collided' if collided else 'diverged' if not arose
                    else 'late' if math.isfinite(lead) and lead < 0.0 else 'in time')
         conflicts.append(dict(seed=spec.seed, t=c['t'], tram=c['tram'], other=c['other'], kind=c['kind'],
                               scenario=cls, junction=c['junction'], speed_mps=c['speed_mps'],

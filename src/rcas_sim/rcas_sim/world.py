@@ -330,10 +330,15 @@ def last_moment_warned(rows_i: list, rows_j: list, j: int, t_w: float, stopping_
     still have stopped short of tram j, on the run with the system (``rows_i``, ``rows_j``:
     its rows of both, ``j``: tram j's station id). What a warning changed
     is left out: a reaction time reaching past ``t_w`` goes on at the speed and acceleration
-    of ``t_w``; tram j is where it was when tram i would have stood. NaN when j was never
-    ahead of it up to ``t_w``."""
+    of ``t_w``; tram j is where it was when tram i would have stood. NaN when j was not
+    ahead of it at ``t_w``: the warning was of another tram, and this conflict had not arisen
+    (seed 27: warned at 241.0 s of a tram merging ahead, 6 s after the one it ran into in the
+    run without had gone another way; judged by the last row that had it ahead, 397 m off,
+    it was 6.3 s late)."""
     d_j = {round(t, 1): d for t, d, *_ in rows_j}
-    if round(t_w, 1) not in {round(r[0], 1) for r in rows_i} or not d_j:
+    key_w = round(t_w, 1)
+    at_w = next((r for r in rows_i if round(r[0], 1) == key_w), None)
+    if at_w is None or at_w[4] != j or not d_j:
         return math.nan
     t_end = max(d_j)
     return _latest_stop(rows_i, d_j, j, stopping_m, reaction_time_s, t_cut=t_w,

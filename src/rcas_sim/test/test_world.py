@@ -4,6 +4,8 @@ the same for the run with the system and the run without it."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from rcas_common.paths import ostrava_map_path
@@ -115,6 +117,11 @@ def test_a_warned_run_is_judged_without_what_the_warning_changed():
     # never behind it: nan
     assert last_moment_warned([(t, d, v, g, 3) for t, d, v, g, _ in mine], its, 7, 9.0, stopping) != \
         last_moment_warned(mine, its, 7, 9.0, stopping)
+    # ahead of it until 5.0 s, then gone another way: a warning at 6.0 s was of another tram,
+    # no last moment (not the last row that had it ahead, 6 s before)
+    gone = [(t, d, v, g, 7 if t < 5.0 else 3) for t, d, v, g, _ in rows(6.0)[0]]
+    assert math.isnan(last_moment_warned(gone, rows(6.0)[1], 7, 6.0, stopping))
+    assert last_moment_warned(gone, rows(6.0)[1], 7, 4.9, stopping) == pytest.approx(4.9)
     # the same course: both trams where the run without had them, to half a metre
     without = dict(tram=1, other=2, d_tram={5.0: 50.0}, d_other={5.0: 100.0})
     assert same_course(without, {1: [(5.0, 50.2, 0, 0, 0)], 2: [(5.0, 100.0, 0, 0, 0)]}, 5.0)
