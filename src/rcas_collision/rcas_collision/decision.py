@@ -751,6 +751,37 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
     a_now = braking_now_mps2(own, config)
     a_held = a_now if a_now < 0.0 or v == 0.0 else accelerating_now_mps2(own, config)
     my_t, my_s = my_trajectory(v, config.reaction_time_s, np.asarray(braking_t), np.asarray(braking_s), a_held)
+    reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
+    terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_held != 0.0 else braking_distance_m,
+                 reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,
+                 reaction_time_s=config.reaction_time_s)
+    horizon = float(my_s[-1]) + config.max_tram_speed_mps * 10.0 + 100.0
+    fresh, lost = [], []
+    for o in others:
+        (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
+    placed: list[Placed] = []
+    lost_note = ''
+    for tid, s, direction, _ in places:
+        x0, y0, _ = track_map.xy_at(tid, s)
+        near = [o for o in fresh if not out_of_reach(o, x0, y0, track_map, config, horizon)]
+        near_lost = [] if lost_note else [o for o in lost if own.t - o.t <= config.forget_after_s
+                                          and not out_of_reach(o, x0, y0, track_map, config, horizon)]
+        if not near and not near_lost:
+            continue    # no tram within reach of this place: no paths to look along
+        here = replace(own, track_id=tid, s_m=s, direction=direction)
+        paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
+        placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in near) if p is not None]
+        if lost_note:
+            continue    # one lost tram that matters is enough to say so; no need to place the rest
+        lost_relevant = [o for o in near_lost if place(o, here, track_map, config, horizon, paths) is not None]
+        if lost_relevant:
+            ids = ', '.join(str(o.station_id) for o in lost_relevant)
+            lost_note = f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s'
+    if lost_note and not placed:
+        return Decision(LEVEL_NONE, TYPE_NONE, False, lost_note, **terms)
+    if not placed:
+        return Decision(LEVEL_NONE, TYPE_NONE, True, '; '.join(
+            x for x in ('no tram on my paths ahead', branch_note) if x), **terms)
     held = constant_braking(v, -a_now) if a_now < 0.0 else None      # the braking under way, to a stop
     # ... as the estimate has it (not k sigma less): whether it stops short is judged on the
     # best estimate (a driver drawing up behind a queue firms up his braking; k sigma less
@@ -763,35 +794,6 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
         # the speed gained (begun now, a CAUTION went to an inattentive driver accelerating
         # at 1 m/s2 towards a braking tram 0.2 s past his last moment: city seed 5, 260.9 s)
         normal = my_trajectory(v, config.reaction_time_s, *normal, a_held)
-    reaction = float(np.interp(config.reaction_time_s, my_t, my_s))
-    terms = dict(braking_distance_m=float(my_s[-1]) - reaction if a_held != 0.0 else braking_distance_m,
-                 reaction_distance_m=reaction, safety_margin_m=config.safety_margin_m, speed_mps=v,
-                 reaction_time_s=config.reaction_time_s)
-    horizon = float(my_s[-1]) + config.max_tram_speed_mps * 10.0 + 100.0
-    fresh, lost = [], []
-    for o in others:
-        (fresh if own.t - o.t <= config.lost_after_s else lost).append(o)
-    placed: list[Placed] = []
-    lost_note = ''
-    for tid, s, direction, _ in places:
-        here = replace(own, track_id=tid, s_m=s, direction=direction)
-        paths = Ahead.of(track_map.paths_ahead(tid, s, direction, horizon))  # once per tick and place
-        x0, y0, _ = track_map.xy_at(tid, s)
-        placed += [p for p in (place(o, here, track_map, config, horizon, paths) for o in fresh
-                               if not out_of_reach(o, x0, y0, track_map, config, horizon)) if p is not None]
-        if lost_note:
-            continue    # one lost tram that matters is enough to say so; no need to place the rest
-        lost_relevant = [o for o in lost if own.t - o.t <= config.forget_after_s
-                         and not out_of_reach(o, x0, y0, track_map, config, horizon)
-                         and place(o, here, track_map, config, horizon, paths) is not None]
-        if lost_relevant:
-            ids = ', '.join(str(o.station_id) for o in lost_relevant)
-            lost_note = f'tram {ids} lost: no CAM for {own.t - max(o.t for o in lost_relevant):.1f} s'
-    if lost_note and not placed:
-        return Decision(LEVEL_NONE, TYPE_NONE, False, lost_note, **terms)
-    if not placed:
-        return Decision(LEVEL_NONE, TYPE_NONE, True, '; '.join(
-            x for x in ('no tram on my paths ahead', branch_note) if x), **terms)
     by_id = {o.station_id: o for o in fresh}
     # how much my stopping point moves per m/s of speed error: t_r + d(d_br)/dv ~ t_r + 2 d_br / v
     sensitivity = config.reaction_time_s + (2.0 * braking_distance_m / v if v > 0.1 else 0.0)
