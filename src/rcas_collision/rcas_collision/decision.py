@@ -851,10 +851,17 @@ def decide(own: Own, braking_distance_m: float, braking_valid: bool, others: lis
             # the inattentive driver of the city sweep's one miss (seed 13, 174.5 s) braked at
             # 0.83 m/s2 for a stop 15 m past a standing tram, judged 4.2-4.7 m long by two
             # correlated GNSS errors, and 1 sigma warned him 0.4 s after his last moment.
-            if held is not None and held_best is not None and \
-                    overrun_m(p, held_best, lookahead, config, own.length_m) <= widen:
-                k = config.uncertainty_sigmas
-                applied = widen * config.braking_uncertainty_sigmas / k if k > 0.0 else 0.0
+            # Between the two, the narrower widening gives way to the full one as the stop runs
+            # on from one widening past to two: where the stop lies is itself as uncertain as
+            # the widening, and a switch at one widening flipped 1 and 2 sigma from tick to
+            # tick on the estimate's acceleration (seed 1, 30.7 s: a driver braking at 1.08
+            # m/s2 to stop 3 m short of a standing tram, warned at the 2 sigma ticks).
+            k = config.uncertainty_sigmas
+            if held is not None and held_best is not None and k > 0.0 and widen > 0.0:
+                past = overrun_m(p, held_best, lookahead, config, own.length_m)
+                aimed = min(max(2.0 - past / widen, 0.0), 1.0)   # 1 within a widening, 0 beyond two
+                narrow = widen * config.braking_uncertainty_sigmas / k
+                applied = widen - aimed * (widen - narrow)
                 margin += widen - applied
             best_margin = margin + applied
             if held_best is not None and (short_of(*held_best, widen_m=0.0) or v / -a_now <= config.reaction_time_s):

@@ -365,9 +365,17 @@ def test_a_braking_under_way_that_will_not_do_is_judged_widened(depot):
     full = decide(aimed, d_br, True, [other_at(depot, 500.0 + 33.0 + 15.1)], depot,
                   replace(cfg, braking_uncertainty_sigmas=2.0))
     assert full.level == LEVEL_WARNING and full.margin_m == pytest.approx(d.margin_m - 3.0, abs=0.01)
-    # ... farther ahead, 30 m, it runs on 8 m past: aimed beyond, the full 2 sigma
-    d = decide(aimed, d_br, True, [other_at(depot, 500.0 + 30.0 + 15.1)], depot, cfg)
+    # ... farther ahead, 26 m, it runs on 12 m past, two widenings: aimed beyond, the full 2 sigma
+    d = decide(aimed, d_br, True, [other_at(depot, 500.0 + 26.0 + 15.1)], depot, cfg)
     assert d.safety_margin_m == pytest.approx(7.0, abs=0.01) and d.level == LEVEL_WARNING
+    # in between the widening grows with how far past it runs, without a step (it flipped
+    # between 1 and 2 sigma from tick to tick on the estimate's acceleration): 8 m past at
+    # 30 m, 1 1/3 widenings, d_s + 6 - 2/3 * 3 m
+    d = decide(aimed, d_br, True, [other_at(depot, 500.0 + 30.0 + 15.1)], depot, cfg)
+    assert d.safety_margin_m == pytest.approx(5.0, abs=0.05) and d.level == LEVEL_WARNING
+    widths = [decide(aimed, d_br, True, [other_at(depot, 500.0 + r / 10.0 + 15.1)], depot, cfg).safety_margin_m
+              for r in range(260, 341, 5)]
+    assert max(abs(b - a) for a, b in zip(widths, widths[1:])) <= 0.26   # 0.5 m nearer: at most 0.25 m wider
     # on the best estimate (0 sigma, the node's default) the aimed one is left alone
     best = replace(cfg, braking_uncertainty_sigmas=0.0)
     assert decide(aimed, d_br, True, [other_at(depot, 500.0 + 33.0 + 15.1)], depot, best).level == LEVEL_NONE
