@@ -313,22 +313,10 @@ def _its_paths(track_map: TrackMap, track_id: str, s_m: float, direction: int,
 
 
 _LOCATED: dict[tuple, tuple[tuple[Projection, int], ...]] = {}
-_CAM_XY: dict[tuple, tuple[float, float]] = {}
 
 # How far along its own paths a tram is followed to a merge with mine: 20 s at its speed, and
 # 50 m more (a tram standing at the signal before the merge).
 FLANK_REACH_S, FLANK_REACH_M = 20.0, 50.0
-
-
-def _cam_xy(other: Other, track_map: TrackMap) -> tuple[float, float]:
-    """The other's CAM position in the map's CRS, remembered as :func:`_located` is."""
-    key = (track_map.digest, other.latitude_deg, other.longitude_deg)
-    hit = _CAM_XY.get(key)
-    if hit is None:
-        if len(_CAM_XY) >= 4096:
-            _CAM_XY.clear()
-        hit = _CAM_XY[key] = track_map.to_xy(other.latitude_deg, other.longitude_deg)
-    return hit
 
 
 def out_of_reach(other: Other, x_m: float, y_m: float, track_map: TrackMap, config: DecisionConfig,
@@ -339,7 +327,7 @@ def out_of_reach(other: Other, x_m: float, y_m: float, track_map: TrackMap, conf
     the horizon of me, one merging within its reach of the merge, its CAM within
     ``max_lateral_m`` of its track. So this is what :func:`place` would find, only cheaper
     than projecting most of a city's trams each tick."""
-    ox, oy = _cam_xy(other, track_map)
+    ox, oy = track_map.xy_of_latlon(other.latitude_deg, other.longitude_deg)
     bound = horizon_m + other.speed_mps * FLANK_REACH_S + FLANK_REACH_M + config.max_lateral_m + 1.0
     return math.hypot(ox - x_m, oy - y_m) > bound    # NaN: not out of reach, place judges it
 

@@ -386,6 +386,7 @@ class TrackMap:
         self._fouling: dict[tuple, float] = {}
         self._corridors: dict[tuple[float, float], Corridor] = {}
         self._located: dict[tuple[float, float, float], tuple[Projection, ...]] = {}
+        self._xy_of: dict[tuple[float, float], tuple[float, float]] = {}
         self._running: dict[str, dict[str, int]] = {}
         self._to_xy = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True)
         self._to_lonlat = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
@@ -664,7 +665,18 @@ class TrackMap:
         if hit is None:
             if len(self._located) >= 4096:   # bounded: old positions do not come back
                 self._located.clear()
-            hit = self._located[key] = tuple(self.nearby(*self.to_xy(lat_deg, lon_deg), radius_m))
+            hit = self._located[key] = tuple(self.nearby(*self.xy_of_latlon(lat_deg, lon_deg), radius_m))
+        return hit
+
+    def xy_of_latlon(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """:meth:`to_xy`, remembered as :meth:`nearby_latlon` is: a CAM's position is
+        looked at by every tram that hears it, at every tick until the next one."""
+        key = (lat_deg, lon_deg)
+        hit = self._xy_of.get(key)
+        if hit is None:
+            if len(self._xy_of) >= 4096:
+                self._xy_of.clear()
+            hit = self._xy_of[key] = self.to_xy(lat_deg, lon_deg)
         return hit
 
     def project_on(self, track_id: str, x: float, y: float, s_lo: float = -math.inf,

@@ -300,14 +300,17 @@ class NetworkEstimator(TrackEstimator):
             # and win on that alone.
             P = top.state.P.copy()
             P[kalman.S, kalman.S] += BIRTH_VAR_S_M2
-            # born driving a one-way track against its way: that much less likely from the
-            # start (a tram standing at a stop gains no per-metre evidence, and a city start
-            # is often a standing one)
-            against = self._against(proj.track_id, d_dir)
             self.hyps.append(Hypothesis([leg], FilterState(top.state.t, top.state.x, P),
                                         top.log_w + math.log(self.net.birth_share)
-                                        - (self.net.wrong_way_birth_log_odds if against else 0.0)))
+                                        + self._way_prior(proj.track_id, d_dir)))
             self.counters['hypotheses spawned'] += 1
+
+    def _way_prior(self, track_id: str, direction: int) -> float:
+        """The log-weight a hypothesis starts with for the way it drives its track: less by
+        ``wrong_way_birth_log_odds`` against the way a one-way track is run, whether born or
+        relocalised there (a tram standing at a stop gains no per-metre evidence, and a city
+        start is often a standing one)."""
+        return -self.net.wrong_way_birth_log_odds if self._against(track_id, direction) else 0.0
 
     def _against(self, track_id: str, direction: int) -> bool:
         """Whether driving track_id in direction is against the way that track is run."""
@@ -368,13 +371,11 @@ class NetworkEstimator(TrackEstimator):
                 P = state.P.copy()
                 P[kalman.S, kalman.S] = max(P[kalman.S, kalman.S], var_fix) if fix.cov is None else var_fix
                 P[kalman.V, kalman.V] = var_v
-                # driving a one-way track against its way: as much less likely as a birth so
-                # (relocalised from a wrong leg onto a double-track street, city seed 25's
-                # tram took the parallel track the wrong way on half a second of fixes leaning
-                # 3.9 m towards it, and judged its follower's track empty for 20 s)
-                prior = -self.net.wrong_way_birth_log_odds if self._against(proj.track_id, direction) else 0.0
+                # (relocalised from a wrong leg onto a double-track street without it, city
+                # seed 25's tram took the parallel track the wrong way on half a second of
+                # fixes leaning 3.9 m towards it, and judged its follower's track empty for 20 s)
                 self.hyps.append(Hypothesis([leg], kalman.with_bias(FilterState(t, state.x, P), self._bias_var()),
-                                            prior))
+                                            self._way_prior(proj.track_id, direction)))
         self._last_fix_t = t
         self.lost_reason = ''
         self._unfit = []
@@ -382,8 +383,7 @@ class NetworkEstimator(TrackEstimator):
         # from the slow share learned so far: the receiver is the same, and restarted as
         # white its fixes weighed 3.9 m to the wrong parallel track as 7 independent ones
         # in 0.7 s (city seed 25: 4.6 log-units of running-side prior overturned)
-        self._receiver = ReceiverModel(max(self._receiver.share, self.net.correlated_share),
-                                       self.net.learn_correlation, self.net.learn_tau)
+        self._receiver = self._new_receiver(max(self._receiver.share, self.net.correlated_share))
         self._normalise()
 
     _started = False
@@ -687,8 +687,11 @@ class NetworkEstimator(TrackEstimator):
         h.bias, h.bias_var, h.bias_t = b + K * r, (1.0 - K) * Pb, t
         return r * r / S, S
 
-    def _new_receiver(self) -> ReceiverModel:
-        return ReceiverModel(self.net.correlated_share, self.net.learn_correlation, self.net.learn_tau)
+    def _new_receiver(self, prior_share: float | None = None) -> ReceiverModel:
+        """A receiver model with nothing learned yet, its slow share ``prior_share``
+        (default the configured ``correlated_share``)."""
+        share = self.net.correlated_share if prior_share is None else prior_share
+        return ReceiverModel(share, self.net.learn_correlation, self.net.learn_tau)
 
     @staticmethod
     def _bias_model(h: Hypothesis, var_b: float) -> float:
